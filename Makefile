@@ -1,0 +1,47 @@
+# One command per job. Every target first makes sure .venv exists and matches requirements.txt.
+PYTHON ?= python3
+VENV   := .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed
+HW     ?= all
+
+.PHONY: grade test check handouts handouts-check figures bundle lint bench clean-venv help
+
+help:  ## list the targets
+	@grep -E '^[a-z-]+:.*## ' Makefile | sed 's/:.*## /\t/'
+
+$(STAMP): requirements.txt
+	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -r requirements.txt
+	@touch $(STAMP)
+
+grade: $(STAMP)  ## grade the reference solutions of every assignment (HW=hw1_info_theory for one)
+	$(PY) -m autograder grade $(HW) --target solutions
+
+check: $(STAMP)  ## run the visible tests on your handout (HW=hw1_info_theory)
+	$(PY) -m autograder check $(HW)
+
+test: $(STAMP)  ## the project's whole test suite
+	$(PY) -m pytest tests
+
+handouts: $(STAMP)  ## regenerate assignments/ from solutions/
+	$(PY) -m autograder handouts
+
+handouts-check: $(STAMP)  ## fail if assignments/ is stale
+	$(PY) -m autograder handouts --check
+
+figures: $(STAMP)  ## regenerate the lecture figures from the reference solutions
+	$(PY) -m autograder figures
+
+bundle: $(STAMP)  ## build the grading bundle (build/autograder.zip)
+	$(PY) -m autograder bundle --out build/autograder.zip
+
+lint: $(STAMP)  ## ruff over the whole repository
+	$(PY) -m ruff check .
+
+bench: $(STAMP)  ## speed benchmarks (not tests)
+	$(PY) -m benchmarks
+
+clean-venv:  ## remove the virtual environment
+	rm -rf $(VENV)

@@ -1,0 +1,161 @@
+"""``python -m autograder``: grade, check, handouts, figures, bundle."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+def _die(msg: str) -> None:
+    print(f"autograder: {msg}", file=sys.stderr)
+    raise SystemExit(2)
+
+
+def _resolve_targets(hws: list[str], target: str) -> dict[str, Path]:
+    out = {}
+    for hw in hws:
+        if target in ("assignments", "solutions"):
+            path = REPO / target / hw
+        else:
+            base = Path(target)
+            path = base / hw if len(hws) > 1 or (base / hw).is_dir() else base
+        if not path.is_dir():
+            if len(hws) > 1 and target not in ("assignments", "solutions"):
+                continue
+            _die(f"target folder {path} does not exist")
+        out[hw] = path
+    if not out:
+        _die(f"no assignment folders found under {target}")
+    return out
+
+
+def cmd_grade(args: argparse.Namespace, visible_only: bool = False) -> int:
+    from autograder import report
+    from autograder.runner import assignments, grade_homework
+
+    known = assignments()
+    if args.hw == "all":
+        hws = known
+    elif args.hw in known:
+        hws = [args.hw]
+    else:
+        _die(f"unknown assignment {args.hw!r}; choose one of: all, {', '.join(known)}")
+    targets = _resolve_targets(hws, args.target)
+    only = set(args.only.split(",")) if getattr(args, "only", None) else None
+    results = []
+    for hw, path in targets.items():
+        res = grade_homework(hw, path, only=only, visible_only=visible_only, timeout_s=getattr(args, "timeout", None))
+        results.append(res)
+        print(report.table(res), flush=True)
+        print(flush=True)
+    if len(results) > 1:
+        print(report.summary(results))
+    if args.json:
+        report.write_json(Path(args.json), report.gradescope(results))
+        print(f"wrote {args.json}")
+    return 0
+
+
+def cmd_handouts(args: argparse.Namespace) -> int:
+    from autograder import handouts
+
+    src, dst = REPO / "solutions", REPO / "assignments"
+    try:
+        rep = handouts.compare(src, dst) if args.check else handouts.write(src, dst)
+    except handouts.HandoutError as exc:
+        _die(str(exc))
+    if args.check:
+        if not rep.ok:
+            print("assignments/ is out of sync with solutions/ (run `make handouts`):")
+            print("\n".join(rep.lines()))
+            return 1
+        print("assignments/ is in sync with solutions/")
+        return 0
+    changed = rep.lines()
+    print("\n".join(changed) if changed else "assignments/ was already up to date")
+    return 0
+
+
+def cmd_figures(args: argparse.Namespace) -> int:
+    import importlib
+
+    from rlcourse.config import config_from_namespace
+    from rlcourse.experiment import build_parser, run_experiment
+
+    hws = sorted(p.name for p in (REPO / "solutions").iterdir() if (p / "experiment.py").exists())
+    if args.hw != "all":
+        if args.hw not in hws:
+            _die(f"unknown assignment {args.hw!r}; choose one of: all, {', '.join(hws)}")
+        hws = [args.hw]
+    for hw in hws:
+        mod = importlib.import_module(f"solutions.{hw}.experiment")
+        for exp in mod.EXPERIMENTS:
+            if exp.lecture_args is None:
+                continue
+            out = REPO / "lectures" / "figures" / hw / exp.name
+            ns = build_parser([exp]).parse_args([exp.name, *exp.lecture_args])
+            print(f"{hw} {exp.name} {' '.join(exp.lecture_args)} -> {out.relative_to(REPO)}", flush=True)
+            run_experiment(exp, config_from_namespace(exp.config, ns), out)
+    return 0
+
+
+def cmd_bundle(args: argparse.Namespace) -> int:
+    from autograder.bundle import build
+
+    path = build(Path(args.out))
+    print(f"wrote {path}")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m autograder", description=__doc__)
+    sub = parser.add_subparsers(dest="cmd", required=True)
+
+    g = sub.add_parser("grade", help="grade an assignment (all tests, visible and hidden)")
+    g.add_argument("hw", help="assignment id (e.g. hw1_info_theory) or 'all'")
+    g.add_argument(
+        "--target",
+        default="assignments",
+        help="'assignments' (your handout, the default), 'solutions' (the reference) or a folder",
+    )
+    g.add_argument("--json", default=None, help="write Gradescope-format results to this file")
+    g.add_argument("--only", default=None, help="comma-separated graded test function names")
+    g.add_argument("--timeout", type=float, default=None, help="override every test's time budget (seconds)")
+
+    c = sub.add_parser("check", help="run only the visible tests on your handout")
+    c.add_argument("hw")
+    c.add_argument("--target", default="assignments", help="as for grade")
+    c.add_argument("--json", default=None)
+
+    h = sub.add_parser("handouts", help="regenerate assignments/ from solutions/")
+    h.add_argument("--check", action="store_true", help="only report stale files; exit 1 if any")
+
+    f = sub.add_parser("figures", help="regenerate lecture figures from the reference solutions")
+    f.add_argument("hw", nargs="?", default="all")
+
+    b = sub.add_parser("bundle", help="build the grading bundle (zip) for Gradescope")
+    b.add_argument("--out", default="build/autograder.zip")
+
+    args = parser.parse_args(argv)
+    if getattr(args, "target", None) not in (None, "assignments", "solutions"):
+        args.target = str(Path(args.target).resolve())
+    os.chdir(REPO)
+    if str(REPO) not in sys.path:
+        sys.path.insert(0, str(REPO))
+    if args.cmd == "grade":
+        return cmd_grade(args)
+    if args.cmd == "check":
+        return cmd_grade(args, visible_only=True)
+    if args.cmd == "handouts":
+        return cmd_handouts(args)
+    if args.cmd == "figures":
+        return cmd_figures(args)
+    return cmd_bundle(args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,347 @@
+"""Run untrusted submission code in a child process, one fresh child per graded test.
+
+What the child gets: a copy of the submission (as the package ``submission``), a copy of
+``rlcourse``, the probe module of the assignment, and nothing else of the repository. What it is
+held to:
+
+- a wall-clock limit enforced by the grader (SIGKILL, so ignoring SIGTERM does not help), RLIMIT_CPU,
+  RLIMIT_AS (memory), RLIMIT_FSIZE (output floods and huge files), RLIMIT_CORE = 0;
+- its own session and process group, and an environment token: every process carrying the token is
+  killed when the test ends, so nothing outlives it;
+- an audit hook (see ``_runner.py``): no subprocesses, forks, ctypes, sockets or signals; no reads of
+  the repository (solutions, tests, expected values) and no writes outside the sandbox;
+- when the grader runs as root (the grading container), a private mount namespace in which the
+  repository's solutions, autograder, tests and git data are covered by empty read-only mounts
+  and the file system is read-only except for the sandbox.
+
+The verdict is never decided in the child: the grader compares the plain data it returns with
+expected values that the child never sees.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+import json
+import os
+import resource
+import secrets
+import select
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from autograder import wire
+
+REPO = Path(__file__).resolve().parent.parent
+RUNNER = Path(__file__).with_name("_runner.py")
+WIRE = Path(__file__).with_name("wire.py")
+MAX_RESPONSE = 64 << 20
+STARTUP_S = 60.0
+OUTPUT_TAIL = 2000
+
+
+@dataclass(frozen=True)
+class SandboxConfig:
+    """Per-assignment limits of the child process."""
+
+    preimport: tuple[str, ...] = ("numpy",)
+    """modules the child imports before the student's code (and before the audit hook)"""
+    timeout_s: float = 20.0
+    """default wall-clock budget of one test in the child, in seconds"""
+    memory_mb: int = 3072
+    """address-space limit of the child (RLIMIT_AS), in MiB"""
+    output_mb: int = 16
+    """largest file the child may write (RLIMIT_FSIZE), which also caps its stdout, in MiB"""
+
+
+class SandboxError(Exception):
+    """The child could not answer: it timed out, died, exited, or sent something unreadable."""
+
+
+class StudentError(Exception):
+    """The student's code raised an exception; ``kind`` is its type name."""
+
+    def __init__(self, kind: str, message: str, where: str, target: str):
+        self.kind, self.message, self.where, self.target = kind, message, where, target
+        loc = f" (at {where})" if where else ""
+        if kind == "OSError" and "File too large" in message:
+            text = f"{target} wrote more output than allowed (an output flood, or a huge file?)"
+        elif kind == "NotImplementedError" and "TODO(student)" in message:
+            text = f"{target} is not implemented yet: {message}"
+        elif kind == "SystemExit":
+            text = f"{target}: {message}{loc}; grading needs your function to return"
+        else:
+            text = f"{target} raised {kind}: {message}{loc}"
+        super().__init__(text)
+
+
+def _libc():
+    return ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+
+
+def _hide_repository(sandbox: str, hidden: list[str]) -> None:
+    """In the child, before exec: private mounts, secrets covered, all read-only but the sandbox."""
+    libc = _libc()
+    CLONE_NEWNS, MS_RDONLY, MS_REMOUNT, MS_BIND, MS_REC, MS_PRIVATE = 0x20000, 1, 32, 4096, 16384, 1 << 18
+    if libc.unshare(CLONE_NEWNS) != 0:
+        return
+    libc.mount(b"none", b"/", None, MS_REC | MS_PRIVATE, None)
+    for d in hidden:
+        if os.path.isdir(d):
+            libc.mount(b"tmpfs", d.encode(), b"tmpfs", MS_RDONLY, b"size=4k,mode=0555")
+    sb = sandbox.encode()
+    libc.mount(sb, sb, None, MS_BIND, None)
+    for mnt in (b"/", b"/tmp", b"/dev/shm"):
+        if os.path.ismount(mnt):
+            libc.mount(b"none", mnt, None, MS_BIND | MS_REMOUNT | MS_RDONLY, None)
+
+
+class Sandbox:
+    """One child process serving calls for one graded test."""
+
+    def __init__(self, submission: Path, hw: str, config: SandboxConfig, timeout_s: float | None = None):
+        self.submission, self.hw, self.config = Path(submission), hw, config
+        self.budget = float(timeout_s or config.timeout_s)
+        self.deadline: float | None = None
+        self.proc: subprocess.Popen | None = None
+        self.dir: Path | None = None
+        self.token = secrets.token_hex(8)
+        self.used_s = 0.0
+
+    # ---- set-up -------------------------------------------------------------------------------
+    def _prepare(self) -> Path:
+        root = Path(tempfile.mkdtemp(prefix="rlgrade-"))
+        sub = root / "submission"
+        shutil.copytree(self.submission, sub, ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+        (sub / "__init__.py").touch()
+        shutil.copytree(REPO / "rlcourse", root / "rlcourse", ignore=shutil.ignore_patterns("__pycache__"))
+        shutil.copy(RUNNER, root / "_runner.py")
+        shutil.copy(WIRE, root / "wire.py")
+        probes = REPO / "autograder" / self.hw / "probes.py"
+        if probes.exists():
+            shutil.copy(probes, root / "_probes.py")
+        (root / "tmp").mkdir()
+        return root
+
+    def _preexec(self, hidden: list[str], is_root: bool) -> None:
+        os.setsid()
+        mem = self.config.memory_mb << 20
+        cpu = int(self.budget) + 5
+        fsize = self.config.output_mb << 20
+        for res, val in (
+            (resource.RLIMIT_AS, mem),
+            (resource.RLIMIT_CPU, cpu),
+            (resource.RLIMIT_FSIZE, fsize),
+            (resource.RLIMIT_CORE, 0),
+        ):
+            resource.setrlimit(res, (val, val))
+        if is_root:
+            _hide_repository(str(self.dir), hidden)
+
+    def start(self) -> None:
+        self.dir = self._prepare()
+        req_r, self._req_w = os.pipe()
+        self._resp_r, resp_w = os.pipe()
+        self.out_path = self.dir / "output.log"
+        out = open(self.out_path, "wb")  # noqa: SIM115  (handed to the child)
+        repo = str(REPO)
+        prefix = os.path.realpath(sys.prefix)
+        cfg = {
+            "preimport": list(self.config.preimport),
+            "deny_roots": sorted({repo, os.path.realpath(repo), str(self.submission.resolve())}),
+            "allow_roots": sorted({prefix, os.path.realpath(sys.base_prefix)}),
+        }
+        hidden = [str(REPO / d) for d in ("solutions", "autograder", "tests", "assignments", ".git")]
+        hidden = [h for h in hidden if not str(self.dir).startswith(h)]
+        env = {
+            "PATH": "/usr/bin:/bin",
+            "HOME": str(self.dir),
+            "TMPDIR": str(self.dir / "tmp"),
+            "MPLBACKEND": "Agg",
+            "MPLCONFIGDIR": str(self.dir / "tmp"),
+            "OMP_NUM_THREADS": "1",
+            "MKL_NUM_THREADS": "1",
+            "OPENBLAS_NUM_THREADS": "1",
+            "PYTHONHASHSEED": "0",
+            "PYTHONDONTWRITEBYTECODE": "1",
+            "RLGRADE_TOKEN": self.token,
+        }
+        is_root = hasattr(os, "geteuid") and os.geteuid() == 0
+        self.proc = subprocess.Popen(
+            [sys.executable, "-s", "-P", "-B", "_runner.py", str(req_r), str(resp_w), json.dumps(cfg)],
+            cwd=self.dir,
+            env=env,
+            stdin=subprocess.DEVNULL,
+            stdout=out,
+            stderr=subprocess.STDOUT,
+            pass_fds=(req_r, resp_w),
+            preexec_fn=lambda: self._preexec(hidden, is_root),
+        )
+        out.close()
+        os.close(req_r)
+        os.close(resp_w)
+        self._buf = b""
+        self.deadline = time.monotonic() + STARTUP_S
+        ready = self._read_reply("starting up (importing numpy/torch)")
+        if ready != {"ready": True}:
+            raise SandboxError("the sandbox did not start")
+        self.deadline = time.monotonic() + self.budget
+
+    # ---- requests -------------------------------------------------------------------------------
+    def request(self, msg: dict[str, Any]) -> Any:
+        if self.proc is None:
+            self.start()
+        assert self.deadline is not None
+        try:
+            os.write(self._req_w, (wire.dumps(wire.encode(msg)) + "\n").encode())
+        except (BrokenPipeError, OSError):
+            raise SandboxError(self._death_reason()) from None
+        reply = self._read_reply(None)
+        if not isinstance(reply, dict):
+            raise SandboxError("sent a malformed reply")
+        if "error" in reply:
+            err = reply["error"] if isinstance(reply["error"], dict) else {}
+            kind = str(err.get("kind", "Exception"))
+            message, where = str(err.get("message", "")), str(err.get("where", ""))
+            raise StudentError(kind, message, where, msg["target"])
+        if "ok" not in reply:
+            raise SandboxError("sent a malformed reply")
+        return reply["ok"]
+
+    def _read_reply(self, phase: str | None) -> Any:
+        assert self.deadline is not None
+        while b"\n" not in self._buf:
+            left = self.deadline - time.monotonic()
+            if left <= 0:
+                self.close()
+                if phase:
+                    raise SandboxError(f"timed out {phase}")
+                raise SandboxError(f"timed out after {self.budget:g} s (an infinite loop, or far too slow?)")
+            ready, _, _ = select.select([self._resp_r], [], [], min(left, 1.0))
+            if not ready:
+                continue
+            chunk = os.read(self._resp_r, 1 << 20)
+            if not chunk:
+                raise SandboxError(self._death_reason())
+            self._buf += chunk
+            if len(self._buf) > MAX_RESPONSE:
+                self.close()
+                raise SandboxError("returned more than 64 MiB of data")
+        line, self._buf = self._buf.split(b"\n", 1)
+        try:
+            return wire.loads(line.decode("utf-8", "replace"))
+        except (ValueError, OverflowError, RecursionError) as exc:
+            raise SandboxError(f"sent data the grader cannot read ({exc})") from None
+
+    def _death_reason(self) -> str:
+        assert self.proc is not None
+        try:
+            code = self.proc.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            self.close()
+            return "stopped answering"
+        tail = self.output_tail()
+        if code < 0:
+            sig = signal.Signals(-code).name
+            why = {
+                "SIGXCPU": "used up its CPU-time limit",
+                "SIGXFSZ": "wrote more output than allowed (an output flood?)",
+                "SIGKILL": "was killed (memory or time limit)",
+                "SIGSEGV": "crashed (segmentation fault)",
+            }.get(sig, f"was killed by {sig}")
+            text = f"the process running your code {why}"
+        elif code == 0:
+            text = "the process running your code exited (os._exit or sys.exit at import time?)"
+        else:
+            text = f"the process running your code exited with status {code} (sys.exit or os._exit?)"
+        if "MemoryError" in tail:
+            text += "; it ran out of memory"
+        return text
+
+    def output_tail(self) -> str:
+        try:
+            with open(self.out_path, "rb") as f:
+                f.seek(0, os.SEEK_END)
+                size = f.tell()
+                f.seek(max(0, size - OUTPUT_TAIL))
+                return f.read().decode("utf-8", "replace")
+        except (OSError, AttributeError):
+            return ""
+
+    # ---- tear-down ------------------------------------------------------------------------------
+    def _kill_token_holders(self) -> None:
+        needle = f"RLGRADE_TOKEN={self.token}".encode()
+        for _ in range(5):
+            found = False
+            for pid in os.listdir("/proc") if os.path.isdir("/proc") else []:
+                if not pid.isdigit() or int(pid) == os.getpid():
+                    continue
+                try:
+                    with open(f"/proc/{pid}/environ", "rb") as f:
+                        env = f.read()
+                except OSError:
+                    continue
+                if needle in env:
+                    found = True
+                    try:
+                        os.kill(int(pid), signal.SIGKILL)
+                    except OSError:
+                        pass
+            if not found:
+                return
+            time.sleep(0.05)
+
+    def close(self) -> None:
+        if self.proc is not None:
+            try:
+                os.killpg(self.proc.pid, signal.SIGKILL)
+            except OSError:
+                pass
+            try:
+                self.proc.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                pass
+            self._kill_token_holders()
+            for fd in (self._req_w, self._resp_r):
+                try:
+                    os.close(fd)
+                except OSError:
+                    pass
+            self.proc = None
+        if self.dir is not None:
+            shutil.rmtree(self.dir, ignore_errors=True)
+            self.dir = None
+
+
+class Submission:
+    """What a graded test sees of the student's code: calls that return plain data."""
+
+    def __init__(self, sandbox: Sandbox):
+        self._sandbox = sandbox
+
+    def call(self, target: str, *args: Any, **kwargs: Any) -> Any:
+        """Run ``submission.<module>.<function>(*args, **kwargs)`` in the child; plain data back."""
+        return self._sandbox.request({"op": "call", "target": target, "args": list(args), "kwargs": kwargs})
+
+    def probe(self, name: str, *args: Any, **kwargs: Any) -> Any:
+        """Run the trusted ``probes.<name>(*args, **kwargs)`` in the child; plain data back."""
+        return self._sandbox.request({"op": "probe", "target": name, "args": list(args), "kwargs": kwargs})
+
+    def raises(self, target: str, *args: Any, **kwargs: Any) -> StudentError | None:
+        """The ``StudentError`` that the call raised, or ``None`` when it returned."""
+        try:
+            self.call(target, *args, **kwargs)
+        except StudentError as err:
+            return err
+        return None
+
+    def output(self) -> str:
+        """The tail of what the student's code printed in this test."""
+        return self._sandbox.output_tail()

@@ -1,0 +1,1 @@
+"""Course assignments: solutions/ holds the reference, assignments/ the generated handouts."""

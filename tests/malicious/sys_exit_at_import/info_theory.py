@@ -1,0 +1,3 @@
+"""Exits the process at import time."""
+import sys
+sys.exit(0)

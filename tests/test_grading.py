@@ -1,0 +1,104 @@
+"""The grades mean something: the reference gets full marks, the generated stubs get 0 on every test,
+grading is deterministic, and the results file has Gradescope's shape."""
+
+from __future__ import annotations
+
+import importlib
+import json
+import subprocess
+import sys
+
+import pytest
+
+from tests.gradelib import REPO, assignments, by_test, grade_batch
+
+HWS = assignments()
+
+
+@pytest.fixture(scope="session")
+def graded_runs() -> dict[str, dict]:
+    """Each assignment graded once as reference and once as stub, in one grader process."""
+    jobs = []
+    for hw in HWS:
+        jobs.append({"hw": hw, "target": str(REPO / "solutions" / hw)})
+        jobs.append({"hw": hw, "target": str(REPO / "assignments" / hw)})
+    results = grade_batch(jobs, timeout=1500)
+    return {f"{job['hw']}:{'ref' if 'solutions' in job['target'] else 'stub'}": r for job, r in zip(jobs, results)}
+
+
+@pytest.mark.parametrize("hw", HWS)
+def test_reference_scores_full_marks(graded_runs, hw):
+    res = graded_runs[f"{hw}:ref"]
+    assert not res["errors"], res["errors"]
+    assert res["tests"], f"{hw} has no graded tests"
+    lost = {t["test"]: t["feedback"] for t in res["tests"] if t["score"] < t["max_score"]}
+    assert not lost, f"the reference loses points on {hw}: {lost}"
+
+
+@pytest.mark.parametrize("hw", HWS)
+def test_stubs_score_zero_on_every_test(graded_runs, hw):
+    res = graded_runs[f"{hw}:stub"]
+    assert not res["errors"], res["errors"]
+    scored = {t["test"]: t["score"] for t in res["tests"] if t["score"] > 0}
+    assert not scored, f"the generated stubs of {hw} earn points on {scored}: these tests cannot fail"
+    ref = graded_runs[f"{hw}:ref"]
+    assert set(by_test(res)) == set(by_test(ref)), "stub and reference runs graded different tests"
+
+
+@pytest.mark.parametrize("hw", HWS)
+def test_has_visible_and_hidden_tests(graded_runs, hw):
+    vis = {t["visibility"] for t in graded_runs[f"{hw}:ref"]["tests"]}
+    assert "visible" in vis and "hidden" in vis, f"{hw} needs both visible and hidden graded tests, has {vis}"
+
+
+def test_grading_twice_gives_identical_results():
+    hw = "hw1_info_theory"
+    a, b = grade_batch([{"hw": hw, "target": str(REPO / "solutions" / hw)}] * 2)
+    strip = [[(t["test"], t["score"], t["feedback"]) for t in r["tests"]] for r in (a, b)]
+    assert strip[0] == strip[1]
+    stubs = grade_batch([{"hw": hw, "target": str(REPO / "assignments" / hw)}] * 2)
+    assert [[(t["test"], t["feedback"]) for t in r["tests"]] for r in stubs][0] == [
+        [(t["test"], t["feedback"]) for t in r["tests"]] for r in stubs
+    ][1]
+
+
+def test_cli_writes_gradescope_results(tmp_path):
+    out = tmp_path / "results.json"
+    proc = subprocess.run(
+        [sys.executable, "-m", "autograder", "grade", "hw1_info_theory", "--target", "solutions",
+         "--only", "test_entropy_matches_scipy,test_kl_divergence", "--json", str(out)],
+        cwd=REPO, capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    data = json.loads(out.read_text())
+    assert {"score", "max_score", "execution_time", "output", "visibility", "stdout_visibility", "tests"} <= set(data)
+    assert data["score"] == data["max_score"] == 6
+    for t in data["tests"]:
+        assert {"name", "number", "score", "max_score", "status", "output", "visibility"} <= set(t)
+        assert t["visibility"] in ("visible", "hidden", "after_due_date", "after_published")
+    assert "entropy" in proc.stdout and "6/6" in proc.stdout
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["grade", "hw99_nothing"], "unknown assignment"),
+        (["grade", "hw1_info_theory", "--target", "/nonexistent/folder"], "does not exist"),
+    ],
+)
+def test_cli_bad_usage_is_one_line_and_nonzero(argv, message):
+    proc = subprocess.run([sys.executable, "-m", "autograder", *argv], cwd=REPO, capture_output=True, text=True)
+    assert proc.returncode != 0
+    assert message in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_check_mode_runs_only_visible_tests():
+    proc = subprocess.run(
+        [sys.executable, "-m", "autograder", "check", "hw1_info_theory", "--target", "solutions"],
+        cwd=REPO, capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    mod = importlib.import_module("autograder.hw1_info_theory.test_capacity")
+    hidden = mod.test_blahut_arimoto_random_channels._graded.name
+    visible = mod.test_blahut_arimoto_closed_forms._graded.name
+    assert visible[:40] in proc.stdout and hidden[:40] not in proc.stdout

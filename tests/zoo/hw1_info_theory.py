@@ -1,0 +1,57 @@
+"""Realistic bugs in hw1 and the graded tests that must catch each."""
+
+from tests.zoo import Mutant
+
+F = "info_theory.py"
+
+MUTANTS = [
+    Mutant("entropy_log2", F, "p * np.log(np.where(p > 0, p, 1.0))", "p * np.log2(np.where(p > 0, p, 1.0))",
+           ["test_entropy_matches_scipy", "test_entropy_zero_probabilities"], why="wrong log base"),
+    Mutant("entropy_sign", F, "return _to_base(-plogp.sum(axis=-1), base)", "return _to_base(plogp.sum(axis=-1), base)",
+           ["test_entropy_matches_scipy", "test_entropy_batched_shapes"], why="missing minus sign"),
+    Mutant("entropy_0log0_nan", F, "plogp = np.where(p > 0, p * np.log(np.where(p > 0, p, 1.0)), 0.0)",
+           "plogp = p * np.log(p)", ["test_entropy_zero_probabilities"], why="0 log 0 gives NaN"),
+    Mutant("entropy_wrong_axis", F, "return _to_base(-plogp.sum(axis=-1), base)",
+           "return _to_base(-plogp.sum(axis=0), base)", ["test_entropy_matches_scipy", "test_entropy_batched_shapes"],
+           why="sums over the batch axis"),
+    Mutant("cross_entropy_logp", F, "terms = np.where(p > 0, -p * logq, 0.0)",
+           "terms = np.where(p > 0, -q * np.log(np.where(p > 0, p, 1.0)), 0.0)", ["test_cross_entropy"],
+           why="expectation under q of log p"),
+    Mutant("kl_swapped", F, '    p, q = _check_distribution(p, "p"), _check_distribution(q, "q")\n'
+           '    _check_same_shape(p, q, "p and q")\n    # BEGIN SOLUTION: sum p (log p',
+           '    q, p = _check_distribution(p, "p"), _check_distribution(q, "q")\n'
+           '    _check_same_shape(p, q, "p and q")\n    # BEGIN SOLUTION: sum p (log p',
+           ["test_kl_divergence"], why="swapped KL arguments"),
+    Mutant("conditional_entropy_wrong_marginal", F, "h = joint_entropy(p, base) - float(entropy(p.sum(axis=1), base))",
+           "h = joint_entropy(p, base) - float(entropy(p.sum(axis=0), base))",
+           ["test_joint_and_conditional_entropy"], why="H(X|Y) instead of H(Y|X)"),
+    Mutant("mi_missing_marginal", F, "return max(hx + hy - joint_entropy(p, base), 0.0)",
+           "return max(hx - joint_entropy(p, base), 0.0)", ["test_mutual_information"], why="missing marginal H(Y)"),
+    Mutant("cmi_missing_hz", F, "return max(h_xz + h_yz - joint_entropy(p, base) - h_z, 0.0)",
+           "return max(h_xz + h_yz - joint_entropy(p, base), 0.0)", ["test_conditional_mutual_information"],
+           why="missing H(Z) term"),
+    Mutant("gaussian_entropy_no_e", F, "d * np.log(2 * np.pi * np.e)", "d * np.log(2 * np.pi)",
+           ["test_gaussian_entropy"], why="drops the e in log det(2 pi e cov)"),
+    Mutant("gaussian_entropy_det", F, "np.linalg.slogdet(cov)[1]", "np.log(np.linalg.det(cov))",
+           ["test_gaussian_entropy"], why="log(det) underflows in high dimension"),
+    Mutant("gaussian_kl_logdet_sign", F, "logdet = np.linalg.slogdet(c1)[1] - np.linalg.slogdet(c0)[1]",
+           "logdet = np.linalg.slogdet(c0)[1] - np.linalg.slogdet(c1)[1]", ["test_gaussian_kl"],
+           why="log-determinant ratio upside down"),
+    Mutant("blahut_forgets_r", F, "r = r * c / (r @ c)", "r = c / c.sum()",
+           ["test_blahut_arimoto_random_channels"], why="update forgets the previous r(x)"),
+    Mutant("blahut_bits", F, "return mutual_information(r[:, None] * W), r",
+           "return mutual_information(r[:, None] * W, base=2), r", ["test_blahut_arimoto_closed_forms"],
+           why="capacity in bits instead of nats"),
+    Mutant("empowerment_horizon_off_by_one", F, "    for _ in range(horizon):\n        dist = np.einsum",
+           "    for _ in range(horizon - 1):\n        dist = np.einsum", ["test_empowerment"],
+           why="one step too few"),
+    Mutant("diayn_no_prior", F, "return float(np.mean(lq[rows, z] - lp[z]))", "return float(np.mean(lq[rows, z]))",
+           ["test_diayn_lower_bound"], why="missing -log p(z)"),
+    Mutant("diayn_wrong_index", F, "return float(np.mean(lq[rows, z] - lp[z]))",
+           "return float(np.mean(lq.max(axis=1) - lp[z]))", ["test_diayn_lower_bound"],
+           why="scores the argmax skill, not the true one"),
+    Mutant("dads_no_log_L", F, "return float(np.mean(lt - (lse - np.log(ls.shape[1]))))",
+           "return float(np.mean(lt - lse))", ["test_dads_estimate"], why="sum instead of mean over L samples"),
+    Mutant("dads_unstable", F, "lse = m + np.log(np.exp(ls - m[:, None]).sum(axis=1))",
+           "lse = np.log(np.exp(ls).sum(axis=1))", ["test_dads_estimate"], why="logsumexp without the max shift"),
+]  # fmt: skip
