@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import sys
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -61,6 +62,9 @@ def run_experiment(exp: Experiment, config: Any, out: Path) -> dict[str, Any]:
 
 
 def main(experiments: Sequence[Experiment], argv: list[str] | None = None, prog: str | None = None) -> dict:
+    if prog is None:  # "python -m assignments.hwN.experiment", whichever package runs it
+        spec = getattr(sys.modules.get("__main__"), "__spec__", None)
+        prog = f"python -m {spec.name}" if spec is not None else None
     args = build_parser(experiments, prog).parse_args(argv)
     exp = next(e for e in experiments if e.name == args.experiment)
     config = config_from_namespace(exp.config, args)

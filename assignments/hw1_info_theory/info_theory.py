@@ -100,7 +100,7 @@ def cross_entropy(p, q, base: float | None = None) -> np.ndarray:
     """
     p, q = _check_distribution(p, "p"), _check_distribution(q, "q")
     _check_same_shape(p, q, "p and q")
-    raise NotImplementedError("TODO(student): -sum p log q; terms with p = 0 are 0, terms with p > 0 = q give +inf")
+    raise NotImplementedError("TODO(student): -sum p log q; terms with p = 0 are 0; a term with q = 0 < p gives +inf")
 
 
 def kl_divergence(p, q, base: float | None = None) -> np.ndarray:
