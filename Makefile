@@ -22,8 +22,8 @@ grade: $(STAMP)  ## grade the reference solutions of every assignment (HW=hw1_in
 check: $(STAMP)  ## run the visible tests on your handout (HW=hw1_info_theory)
 	$(PY) -m autograder check $(HW)
 
-test: $(STAMP)  ## the project's whole test suite
-	$(PY) -m pytest tests
+test: $(STAMP)  ## the project's whole test suite (two workers; each test file stays on one)
+	$(PY) -m pytest tests -n 2 --dist loadfile
 
 handouts: $(STAMP)  ## regenerate assignments/ from solutions/
 	$(PY) -m autograder handouts

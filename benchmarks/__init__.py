@@ -1,0 +1,1 @@
+"""Speed and comparison benchmarks (not tests): ``python -m benchmarks [NAME ...]``."""
