@@ -7,6 +7,7 @@ import importlib
 import json
 import subprocess
 import sys
+from concurrent.futures import ThreadPoolExecutor
 
 import pytest
 
@@ -17,13 +18,16 @@ HWS = assignments()
 
 @pytest.fixture(scope="session")
 def graded_runs() -> dict[str, dict]:
-    """Each assignment graded once as reference and once as stub, in one grader process."""
-    jobs = []
-    for hw in HWS:
-        jobs.append({"hw": hw, "target": str(REPO / "solutions" / hw)})
-        jobs.append({"hw": hw, "target": str(REPO / "assignments" / hw)})
-    results = grade_batch(jobs, timeout=1500)
-    return {f"{job['hw']}:{'ref' if 'solutions' in job['target'] else 'stub'}": r for job, r in zip(jobs, results)}
+    """Each assignment graded as reference and as stub, and the reference graded a second time by
+    another grader process running at the same time (for the determinism check)."""
+    first = [{"hw": hw, "target": str(REPO / "solutions" / hw)} for hw in HWS]
+    first += [{"hw": hw, "target": str(REPO / "assignments" / hw)} for hw in HWS]
+    second = [{"hw": hw, "target": str(REPO / "solutions" / hw)} for hw in HWS]
+    with ThreadPoolExecutor(2) as pool:
+        a, b = pool.map(lambda jobs: grade_batch(jobs, timeout=1500), (first, second))
+    runs = {f"{job['hw']}:{'ref' if '/solutions/' in job['target'] else 'stub'}": r for job, r in zip(first, a)}
+    runs.update({f"{job['hw']}:ref2": r for job, r in zip(second, b)})
+    return runs
 
 
 @pytest.mark.parametrize("hw", HWS)
@@ -51,15 +55,12 @@ def test_has_visible_and_hidden_tests(graded_runs, hw):
     assert "visible" in vis and "hidden" in vis, f"{hw} needs both visible and hidden graded tests, has {vis}"
 
 
-def test_grading_twice_gives_identical_results():
-    hw = "hw1_info_theory"
-    a, b = grade_batch([{"hw": hw, "target": str(REPO / "solutions" / hw)}] * 2)
-    strip = [[(t["test"], t["score"], t["feedback"]) for t in r["tests"]] for r in (a, b)]
-    assert strip[0] == strip[1]
-    stubs = grade_batch([{"hw": hw, "target": str(REPO / "assignments" / hw)}] * 2)
-    assert [[(t["test"], t["feedback"]) for t in r["tests"]] for r in stubs][0] == [
-        [(t["test"], t["feedback"]) for t in r["tests"]] for r in stubs
-    ][1]
+@pytest.mark.parametrize("hw", HWS)
+def test_grading_twice_gives_identical_results(graded_runs, hw):
+    a, b = graded_runs[f"{hw}:ref"], graded_runs[f"{hw}:ref2"]
+    assert [(t["test"], t["score"], t["feedback"]) for t in a["tests"]] == [
+        (t["test"], t["score"], t["feedback"]) for t in b["tests"]
+    ], f"two gradings of the {hw} reference differ: a learning check is not seeded end to end"
 
 
 def test_cli_writes_gradescope_results(tmp_path):
