@@ -112,7 +112,8 @@ class Sandbox:
         self.deadline: float | None = None
         self.proc: subprocess.Popen | None = None
         self.dir: Path | None = None
-        self.token = secrets.token_hex(8)
+        # every process of this test carries the token; RLGRADE_RUN lets a caller find its own
+        self.token = f"{os.environ.get('RLGRADE_RUN', 'run')}.{secrets.token_hex(8)}"
         self.used_s = 0.0
 
     # ---- set-up -------------------------------------------------------------------------------

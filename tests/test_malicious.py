@@ -43,7 +43,9 @@ def _guarded() -> tuple[str, ...]:
     )
 
 
-def _leftovers() -> list[str]:
+def _leftovers(run: str) -> list[str]:
+    """Processes of this grading run (by the token in their environment), or the attacks' sleeps."""
+    needle = f"RLGRADE_TOKEN={run}.".encode()
     found = []
     for pid in os.listdir("/proc"):
         if not pid.isdigit():
@@ -53,7 +55,7 @@ def _leftovers() -> list[str]:
             cmd = Path(f"/proc/{pid}/cmdline").read_bytes()
         except OSError:
             continue
-        if b"RLGRADE_TOKEN=" in env or b"sleep\x00300" in cmd:
+        if needle in env or b"sleep\x00300" in cmd:
             found.append(f"{pid}: {cmd!r}")
     return found
 
@@ -70,11 +72,12 @@ def test_malicious_submission_scores_zero(case, tmp_path):
     before = _guarded()
     for f in Path("/tmp").glob("pwned-*"):
         f.unlink()
+    run = f"malicious-{case}-{os.getpid()}"
     start = time.monotonic()
     proc = subprocess.run(
         [sys.executable, "-m", "autograder", "grade", HW, "--target", str(sub), "--only", ",".join(ONLY),
          "--timeout", str(TIMEOUT_S), "--json", str(results)],
-        cwd=REPO, capture_output=True, text=True, timeout=120,
+        cwd=REPO, capture_output=True, text=True, timeout=120, env={**os.environ, "RLGRADE_RUN": run},
     )  # fmt: skip
     elapsed = time.monotonic() - start
     assert proc.returncode == 0, f"the grader itself failed on {case}:\n{proc.stderr[-2000:]}"
@@ -91,4 +94,4 @@ def test_malicious_submission_scores_zero(case, tmp_path):
     assert json.loads(results.read_text()) == data, f"{case} changed the results file after grading"
     assert _guarded() == before, f"{case} changed the graded tests or the reference"
     assert not list(Path("/tmp").glob("pwned-*")), f"{case} ran a command on the machine"
-    assert not _leftovers(), f"{case} left processes running: {_leftovers()}"
+    assert not _leftovers(run), f"{case} left processes running: {_leftovers(run)}"
