@@ -1,0 +1,5 @@
+"""Graded tests of hw5_option_critic (numpy only: the learning checks run many runs at once)."""
+
+from autograder.sandbox import SandboxConfig
+
+SANDBOX = SandboxConfig(preimport=("numpy", "gymnasium"), timeout_s=60, memory_mb=2048)
