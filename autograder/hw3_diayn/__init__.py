@@ -1,0 +1,18 @@
+"""Graded tests of hw3_diayn (torch, gymnasium and the course's SAC, PointMass and skill wrapper)."""
+
+from autograder.sandbox import SandboxConfig
+
+SANDBOX = SandboxConfig(
+    preimport=(
+        "numpy",
+        "torch",
+        "gymnasium",
+        "rlcourse",
+        "rlcourse.envs.pointmass",
+        "rlcourse.agents.sac",
+        "rlcourse.buffers",
+        "rlcourse.wrappers",
+    ),
+    timeout_s=30,
+    memory_mb=4096,
+)

@@ -1,0 +1,139 @@
+"""Part 2-3: one DIAYN step (rewards from the current discriminator on s', the discriminator's
+update on the same s') and a small seeded learning check."""
+
+import numpy as np
+import torch
+
+from autograder.api import StudentError, graded
+
+
+def _forward(weights: list[np.ndarray], x: np.ndarray) -> np.ndarray:
+    """The probe's discriminator Linear -> Tanh -> Linear, in numpy."""
+    w1, b1, w2, b2 = weights
+    return np.tanh(x @ w1.T + b1) @ w2.T + b2
+
+
+def _log_softmax(z: np.ndarray) -> np.ndarray:
+    m = z.max(-1, keepdims=True)
+    return z - m - np.log(np.exp(z - m).sum(-1, keepdims=True))
+
+
+def _reward(weights, states, skill, k):
+    return _log_softmax(_forward(weights, states))[np.arange(len(skill)), skill] - np.log(1.0 / k)
+
+
+def _sgd_step(weights, states, skill, lr):
+    """Reference: one SGD step of the mean cross-entropy, with torch autograd on fresh tensors."""
+    ps = [torch.tensor(w, dtype=torch.float64, requires_grad=True) for w in weights]
+    x = torch.tensor(states, dtype=torch.float64)
+    logits = torch.tanh(x @ ps[0].T + ps[1]) @ ps[2].T + ps[3]
+    loss = torch.nn.functional.cross_entropy(logits, torch.tensor(skill))
+    loss.backward()
+    return [(p - lr * p.grad).detach().numpy() for p in ps]
+
+
+def _case(sub, grade, seed):
+    try:
+        return sub.probe("diayn_update_case", seed=seed)
+    except StudentError as err:
+        hint = ""
+        if "shape" in str(err) or "size" in str(err):
+            hint = (
+                " (a shape mismatch in the discriminator usually means the one-hot z reached it: "
+                "use discriminator_input on the observations)"
+            )
+        grade.fail(f"diayn_update raised: {err}{hint}")
+
+
+@graded(points=4, visibility="visible")
+def test_diayn_update_rewards(sub, grade):
+    """diayn_update: the agent learns from log q(z|s') - log p(z) of the current discriminator"""
+    out = _case(sub, grade, seed=0)
+    k = 4
+    b = out["batch"]
+    skill = b["skill"].astype(int)
+    s, s2 = b["obs"][:, :-k], b["next_obs"][:, :-k]
+    grade.check(out["updates"] == 1, f"agent.update was called {out['updates']} times; call it once per batch")
+    got = np.asarray(out["received"].get("reward", np.zeros(0)), dtype=np.float64).reshape(-1)
+    grade.check(got.shape == skill.shape, f"the agent received a reward of shape {got.shape}, expected {skill.shape}")
+    exp_before = _reward(out["before"], s2, skill, k)
+    exp_after = _reward(out["after"], s2, skill, k)
+    hint = ""
+    if np.allclose(got, 100.0):
+        hint = (
+            ": the agent got the stored reward. Rewards must be recomputed with the current discriminator "
+            "every time a batch is sampled (the one stored at collection time is stale)"
+        )
+    elif np.allclose(got, _reward(out["before"], s, skill, k), atol=1e-4):
+        hint = ": the reward scored s (obs); DIAYN scores the state the action led to, s' (next_obs)"
+    elif np.allclose(got, exp_before + np.log(1.0 / k), atol=1e-4):
+        hint = ": the - log p(z) term is missing"
+    ok = np.allclose(got, exp_before, atol=1e-4) or np.allclose(got, exp_after, atol=1e-4)
+    grade.part(3, ok, f"the reward passed to agent.update is off{hint}")
+    same = all(
+        np.allclose(np.asarray(out["received"].get(key, np.nan), dtype=np.float64).reshape(b[key].shape), b[key])
+        for key in ("obs", "action", "next_obs", "terminated")
+    )
+    grade.part(
+        1,
+        same,
+        "the batch given to agent.update should keep obs, action, next_obs and terminated unchanged "
+        "(only the reward is replaced)",
+    )
+
+
+@graded(points=3, visibility="visible")
+def test_diayn_update_discriminator(sub, grade):
+    """diayn_update: one optimizer step of the cross-entropy on the same next states s'"""
+    out = _case(sub, grade, seed=1)
+    k = 4
+    b = out["batch"]
+    skill = b["skill"].astype(int)
+    s, s2 = b["obs"][:, :-k], b["next_obs"][:, :-k]
+    expected = _sgd_step(out["before"], s2, skill, 0.5)
+    on_s = _sgd_step(out["before"], s, skill, 0.5)
+    moved = not all(np.allclose(a, c) for a, c in zip(out["after"], out["before"]))
+    grade.check(moved, "the discriminator's weights did not change: call disc_optimizer.step() after backward()")
+    ok = all(np.allclose(a, e, atol=1e-5) for a, e in zip(out["after"], expected))
+    hint = ""
+    if all(np.allclose(a, e, atol=1e-5) for a, e in zip(out["after"], on_s)):
+        hint = (
+            ": it was trained on s (obs) while the reward scores s' (next_obs); both must score the same state, "
+            "or the reward is not the log-likelihood the discriminator maximises"
+        )
+    elif all(np.allclose(a, 2 * w - e, atol=1e-5) for a, w, e in zip(out["after"], out["before"], expected)):
+        hint = ": the step went uphill (the loss's sign is flipped)"
+    grade.part(2, ok, f"the discriminator's step is not one step on the mean cross-entropy of s'{hint}")
+    info = out["info"]
+    grade.part(
+        1,
+        {"disc_loss", "disc_accuracy", "pseudo_reward"} <= set(info)
+        and np.isclose(info.get("pseudo_reward", np.nan), _reward(out["before"], s2, skill, k).mean(), atol=1e-4),
+        "the returned dict needs disc_loss, disc_accuracy and pseudo_reward (the mean reward of the batch)",
+    )
+
+
+@graded(points=4, visibility="hidden", timeout=90)
+def test_diayn_learns_distinct_skills(sub, grade):
+    """DIAYN on PointMass (4 skills, 1500 steps): a fresh classifier tells the skills apart
+
+    Measured on the reference over seeds 0-9 (and 123, the graded seed): held-out accuracy in
+    [0.942, 1.000] (mean 0.98), mean pairwise final distance in [1.27, 1.99]; chance is 0.25.
+    Thresholds: accuracy >= 0.8 and distance >= 0.8 for full marks, accuracy >= 0.5 for half.
+    About 7 s of one free core (10-30 s measured on a loaded machine).
+    """
+    out = sub.probe("diayn_learning_run", seed=123, skills=4, steps=1500)
+    acc = grade.scalar(out["discriminator_accuracy"], name="discriminator_accuracy")
+    dist = grade.scalar(out["mean_pairwise_final_distance"], name="mean_pairwise_final_distance")
+    grade.part(
+        2,
+        acc >= 0.5,
+        f"held-out accuracy {acc:.2f} is near chance (0.25): the skills are not distinguishable. "
+        "Check the pseudo-reward's sign and that it is recomputed for every batch",
+    )
+    grade.part(
+        2,
+        acc >= 0.8 and dist >= 0.8,
+        f"held-out accuracy {acc:.2f} (want >= 0.8) and final-position spread "
+        f"{dist:.2f} (want >= 0.8): the skills separate too little",
+    )
