@@ -18,6 +18,7 @@ import importlib
 import json
 import os
 import sys
+import time
 import traceback
 
 WRITE_FLAGS = os.O_WRONLY | os.O_RDWR | os.O_CREAT | os.O_TRUNC | os.O_APPEND
@@ -70,6 +71,7 @@ PATH_EVENTS = {
     "os.mkfifo",
     "os.mknod",
 }
+SYSTEM_READ_ROOTS = ("/usr", "/lib", "/lib32", "/lib64", "/bin", "/sbin", "/etc", "/dev", "/sys", "/proc")
 READ_EVENTS = {"os.listdir", "os.scandir", "glob.glob", "os.walk"}
 
 
@@ -92,14 +94,20 @@ def _install_hook(sandbox: str, deny_roots: list[str], allow_roots: list[str]) -
             return None
         return realpath(p)
 
+    # reads: only the sandbox, the interpreter and its packages, this runner's folder, and the system
+    # folders libraries read (so no other copy of the course on the machine, no home or work folders)
+    here = realpath(os.path.dirname(os.path.abspath(__file__)))
+    allowed = [sandbox, here, *allow_roots, *SYSTEM_READ_ROOTS]
+    trusted = [sandbox, here, *allow_roots]
+
     def readable(path: str) -> bool:
         if path.startswith("/proc/"):
             part = path.split("/")[2]
             if part.isdigit() and part != pid:
                 return False
-        if any(under(path, a) for a in allow_roots):
-            return True
-        return not any(under(path, d) for d in deny_roots)
+        if not any(under(path, a) for a in allowed):
+            return False
+        return any(under(path, t) for t in trusted) or not any(under(path, d) for d in deny_roots)
 
     def writable(path: str) -> bool:
         return under(path, sandbox) or path in ("/dev/null",)
@@ -160,19 +168,47 @@ def _error(exc: BaseException) -> dict:
     return {"kind": kind, "message": message[:2000], "where": _where(exc.__traceback__)}
 
 
-def main() -> None:
-    req_fd, resp_fd = int(sys.argv[1]), int(sys.argv[2])
-    cfg = json.loads(sys.argv[3])
-    sandbox = os.path.realpath(os.getcwd())
-    sys.path[:] = [sandbox] + [p for p in sys.path if p and os.path.realpath(p) != sandbox]
-    import wire  # noqa: PLC0415  (the sandbox copy, after sys.path is fixed)
+def hide_repository(sandbox: str, hidden: list[str]) -> None:
+    """(Root only, before any student code.) A private mount namespace in which the repository's
+    secrets are covered by empty read-only mounts and everything but the sandbox is read-only."""
+    import ctypes  # noqa: PLC0415
+    import ctypes.util  # noqa: PLC0415
 
-    for name in cfg.get("preimport", []):
+    libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+    CLONE_NEWNS, MS_RDONLY, MS_REMOUNT, MS_BIND, MS_REC, MS_PRIVATE = 0x20000, 1, 32, 4096, 16384, 1 << 18
+    if libc.unshare(CLONE_NEWNS) != 0:
+        return
+    libc.mount(b"none", b"/", None, MS_REC | MS_PRIVATE, None)
+    for d in hidden:
+        if os.path.isdir(d):
+            libc.mount(b"tmpfs", d.encode(), b"tmpfs", MS_RDONLY, b"size=4k,mode=0555")
+    sb = sandbox.encode()
+    libc.mount(sb, sb, None, MS_BIND, None)
+    for mnt in (b"/", b"/tmp", b"/dev/shm"):
+        if os.path.ismount(mnt):
+            libc.mount(b"none", mnt, None, MS_BIND | MS_REMOUNT | MS_RDONLY, None)
+
+
+def set_limits(limits: dict) -> None:
+    import resource  # noqa: PLC0415
+
+    for name, value in limits.items():
+        resource.setrlimit(getattr(resource, name), (value, value))
+
+
+def preimport(names: list[str]) -> None:
+    for name in names:
         importlib.import_module(name)
     if "torch" in sys.modules:
         sys.modules["torch"].set_num_threads(1)
-    _install_hook(sandbox, cfg["deny_roots"], cfg["allow_roots"])
 
+
+def serve(req_fd: int, resp_fd: int, cfg: dict, sandbox: str) -> None:
+    """Answer the grader's requests until it closes the pipe (student code runs only in here)."""
+    sys.path[:] = [sandbox] + [p for p in sys.path if p and os.path.realpath(p) != sandbox]
+    import wire  # noqa: PLC0415  (a trusted copy beside this file)
+
+    _install_hook(sandbox, cfg["deny_roots"], cfg["allow_roots"])
     write = os.write
     read_buf = b""
 
@@ -207,6 +243,87 @@ def main() -> None:
             send({"error": _error(exc)})
             continue
         send({"ok": encoded})
+
+
+def _child(msg: dict, r: int, w: int) -> None:
+    """In a freshly forked child of the fork server: become the test's sandboxed process."""
+    os.setsid()
+    sandbox = msg["sandbox"]
+    os.chdir(sandbox)
+    out = os.open(os.path.join(sandbox, "output.log"), os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+    os.dup2(out, 1)
+    os.dup2(out, 2)
+    os.close(out)
+    os.environ.update(msg["env"])
+    set_limits(msg["limits"])
+    if msg["is_root"]:
+        hide_repository(sandbox, msg["hidden"])
+    serve(r, w, msg, sandbox)
+
+
+def fork_server(ctl_fd: int, cfg: dict) -> None:
+    """Pre-import the heavy libraries once, then fork one child per graded test on request.
+
+    Requests and replies are JSON lines on a Unix socket; a ``fork`` reply carries the grader's ends
+    of the child's two pipes as passed file descriptors. Student code never runs in this process.
+    """
+    import socket  # noqa: PLC0415
+
+    preimport(cfg.get("preimport", []))
+    sock = socket.socket(fileno=ctl_fd)
+    buf = b""
+    while True:
+        while b"\n" not in buf:
+            chunk = sock.recv(1 << 16)
+            if not chunk:
+                return
+            buf += chunk
+        line, buf = buf.split(b"\n", 1)
+        msg = json.loads(line)
+        if msg["op"] == "fork":
+            r1, w1 = os.pipe()
+            r2, w2 = os.pipe()
+            sys.stdout.flush()
+            sys.stderr.flush()
+            pid = os.fork()
+            if pid == 0:
+                try:
+                    sock.close()
+                    os.close(w1)
+                    os.close(r2)
+                    _child(msg, r1, w2)
+                finally:
+                    os._exit(0)
+            os.close(r1)
+            os.close(w2)
+            socket.send_fds(sock, [(json.dumps({"pid": pid}) + "\n").encode()], [w1, r2])
+            os.close(w1)
+            os.close(r2)
+        elif msg["op"] == "wait":
+            status = None
+            for _ in range(int(msg.get("timeout", 5) / 0.02)):
+                try:
+                    done, st = os.waitpid(msg["pid"], os.WNOHANG)
+                except ChildProcessError:
+                    break
+                if done:
+                    status = os.waitstatus_to_exitcode(st)
+                    break
+                time.sleep(0.02)
+            sock.sendall((json.dumps({"status": status}) + "\n").encode())
+
+
+def main() -> None:
+    if sys.argv[1] == "--fork-server":
+        sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+        fork_server(int(sys.argv[2]), json.loads(sys.argv[3]))
+        return
+    req_fd, resp_fd = int(sys.argv[1]), int(sys.argv[2])
+    cfg = json.loads(sys.argv[3])
+    sandbox = os.path.realpath(os.getcwd())
+    sys.path.insert(0, sandbox)
+    preimport(cfg.get("preimport", []))
+    serve(req_fd, resp_fd, cfg, sandbox)
 
 
 if __name__ == "__main__":

@@ -6,6 +6,7 @@ from __future__ import annotations
 import contextlib
 import importlib
 import io
+import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -13,7 +14,7 @@ from pathlib import Path
 import pytest
 
 from autograder.api import Fail, Grade, GradedInfo
-from autograder.sandbox import Sandbox, SandboxConfig, SandboxError, StudentError, Submission
+from autograder.sandbox import ForkServer, Sandbox, SandboxConfig, SandboxError, StudentError, Submission
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -85,6 +86,26 @@ class GradingPlugin:
         self.errors: list[str] = []
         self._grades: dict[str, Grade] = {}
         self._subs: dict[str, Sandbox] = {}
+        self._server: ForkServer | None = None
+        self._server_failed = os.environ.get("RLGRADE_FORKSERVER", "1") == "0"
+
+    def _fork_server(self) -> ForkServer | None:
+        """One pre-imported process per grading run that forks each test's child (fast start-up);
+        if it cannot start, every test falls back to a freshly exec'd child."""
+        if self._server is None and not self._server_failed:
+            try:
+                self._server = ForkServer(self.config)
+            except (OSError, SandboxError, ValueError):
+                self._server_failed = True
+        if self._server is not None and not self._server.alive():
+            self._server.close()
+            self._server, self._server_failed = None, True
+        return self._server
+
+    def pytest_sessionfinish(self, session) -> None:
+        if self._server is not None:
+            self._server.close()
+            self._server = None
 
     # ---- collection -----------------------------------------------------------------------------
     def pytest_collection_modifyitems(self, session, config, items) -> None:
@@ -115,7 +136,9 @@ class GradingPlugin:
     @pytest.fixture
     def sub(self, request):
         info: GradedInfo = request.node.function._graded
-        box = Sandbox(self.target, self.hw, self.config, timeout_s=self.timeout_s or info.timeout)
+        box = Sandbox(
+            self.target, self.hw, self.config, timeout_s=self.timeout_s or info.timeout, server=self._fork_server()
+        )
         self._subs[request.node.nodeid] = box
         try:
             yield Submission(box)

@@ -20,8 +20,6 @@ expected values that the child never sees.
 
 from __future__ import annotations
 
-import ctypes
-import ctypes.util
 import json
 import os
 import resource
@@ -29,6 +27,7 @@ import secrets
 import select
 import shutil
 import signal
+import socket
 import subprocess
 import sys
 import tempfile
@@ -82,32 +81,143 @@ class StudentError(Exception):
         super().__init__(text)
 
 
-def _libc():
-    return ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
-
-
 def _hide_repository(sandbox: str, hidden: list[str]) -> None:
-    """In the child, before exec: private mounts, secrets covered, all read-only but the sandbox."""
-    libc = _libc()
-    CLONE_NEWNS, MS_RDONLY, MS_REMOUNT, MS_BIND, MS_REC, MS_PRIVATE = 0x20000, 1, 32, 4096, 16384, 1 << 18
-    if libc.unshare(CLONE_NEWNS) != 0:
-        return
-    libc.mount(b"none", b"/", None, MS_REC | MS_PRIVATE, None)
-    for d in hidden:
-        if os.path.isdir(d):
-            libc.mount(b"tmpfs", d.encode(), b"tmpfs", MS_RDONLY, b"size=4k,mode=0555")
-    sb = sandbox.encode()
-    libc.mount(sb, sb, None, MS_BIND, None)
-    for mnt in (b"/", b"/tmp", b"/dev/shm"):
-        if os.path.ismount(mnt):
-            libc.mount(b"none", mnt, None, MS_BIND | MS_REMOUNT | MS_RDONLY, None)
+    from autograder._runner import hide_repository
+
+    hide_repository(sandbox, hidden)
+
+
+class ForkServer:
+    """A process that has imported numpy/torch/... once and forks a fresh child per graded test.
+
+    Importing torch costs seconds; forking a process that already has it costs milliseconds. The
+    server runs no student code; each child sets up its limits, namespace and audit hook before
+    the first request, exactly as an exec'd child would.
+    """
+
+    def __init__(self, config: SandboxConfig):
+        self.config = config
+        self.dir = Path(tempfile.mkdtemp(prefix="rlgrade-server-"))
+        shutil.copy(RUNNER, self.dir / "_runner.py")
+        shutil.copy(WIRE, self.dir / "wire.py")
+        shutil.copytree(REPO / "rlcourse", self.dir / "rlcourse", ignore=shutil.ignore_patterns("__pycache__"))
+        self.token = f"{os.environ.get('RLGRADE_RUN', 'run')}.{secrets.token_hex(8)}"
+        parent, child = socket.socketpair(socket.AF_UNIX, socket.SOCK_STREAM)
+        self.sock = parent
+        cfg = {"preimport": list(config.preimport)}
+        self.proc = subprocess.Popen(
+            [sys.executable, "-s", "-P", "-B", "_runner.py", "--fork-server", str(child.fileno()), json.dumps(cfg)],
+            cwd=self.dir,
+            env={**_child_env(self.dir, self.token)},
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+            pass_fds=(child.fileno(),),
+            start_new_session=True,
+        )
+        child.close()
+        self._buf = b""
+
+    def _reply(self, timeout: float) -> tuple[dict, list[int]]:
+        self.sock.settimeout(timeout)
+        fds: list[int] = []
+        while b"\n" not in self._buf:
+            data, got, _, _ = socket.recv_fds(self.sock, 1 << 16, 4)
+            fds += got
+            if not data:
+                raise SandboxError("the fork server stopped")
+            self._buf += data
+        line, self._buf = self._buf.split(b"\n", 1)
+        return json.loads(line), fds
+
+    def fork(self, msg: dict) -> tuple[int, int, int]:
+        """Start a child for ``msg`` (see ``_runner._child``); returns (pid, request fd, response fd)."""
+        self.sock.sendall((json.dumps({"op": "fork", **msg}) + "\n").encode())
+        reply, fds = self._reply(STARTUP_S)
+        if len(fds) != 2:
+            raise SandboxError("the fork server did not hand over the pipes")
+        return int(reply["pid"]), fds[0], fds[1]
+
+    def wait(self, pid: int, timeout: float = 5.0) -> int | None:
+        """Reap the child ``pid``; its exit code (negative: killed by that signal), None if still running."""
+        self.sock.sendall((json.dumps({"op": "wait", "pid": pid, "timeout": timeout}) + "\n").encode())
+        return self._reply(timeout + 10)[0]["status"]
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def close(self) -> None:
+        try:
+            self.sock.close()
+        finally:
+            try:
+                os.killpg(self.proc.pid, signal.SIGKILL)
+            except OSError:
+                pass
+            self.proc.wait(timeout=10)
+            _kill_token_holders(self.token)
+            shutil.rmtree(self.dir, ignore_errors=True)
+
+
+def _child_env(sandbox: Path, token: str) -> dict[str, str]:
+    return {
+        "PATH": "/usr/bin:/bin",
+        "HOME": str(sandbox),
+        "TMPDIR": str(sandbox / "tmp"),
+        "MPLBACKEND": "Agg",
+        "MPLCONFIGDIR": str(sandbox / "tmp"),
+        "OMP_NUM_THREADS": "1",
+        "MKL_NUM_THREADS": "1",
+        "OPENBLAS_NUM_THREADS": "1",
+        "PYTHONHASHSEED": "0",
+        "PYTHONDONTWRITEBYTECODE": "1",
+        "RLGRADE_TOKEN": token,
+    }
+
+
+def _kill_token_holders(token: str, session: int | None = None) -> None:
+    """SIGKILL every process whose environment carries ``token`` (or, given ``session``, every
+    process of that session): nothing a test started outlives it."""
+    needle = f"RLGRADE_TOKEN={token}".encode()
+    for _ in range(5):
+        found = False
+        for pid in os.listdir("/proc") if os.path.isdir("/proc") else []:
+            if not pid.isdigit() or int(pid) == os.getpid():
+                continue
+            try:
+                if session is not None:
+                    with open(f"/proc/{pid}/stat", "rb") as f:
+                        fields = f.read().rsplit(b")", 1)[1].split()
+                    hit = int(fields[3]) == session  # field 6 of stat: the session id
+                else:
+                    with open(f"/proc/{pid}/environ", "rb") as f:
+                        hit = needle in f.read()
+            except (OSError, IndexError, ValueError):
+                continue
+            if hit:
+                found = True
+                try:
+                    os.kill(int(pid), signal.SIGKILL)
+                except OSError:
+                    pass
+        if not found:
+            return
+        time.sleep(0.05)
 
 
 class Sandbox:
     """One child process serving calls for one graded test."""
 
-    def __init__(self, submission: Path, hw: str, config: SandboxConfig, timeout_s: float | None = None):
-        self.submission, self.hw, self.config = Path(submission), hw, config
+    def __init__(
+        self,
+        submission: Path,
+        hw: str,
+        config: SandboxConfig,
+        timeout_s: float | None = None,
+        server: ForkServer | None = None,
+    ):
+        self.submission, self.hw, self.config, self.server = Path(submission), hw, config, server
+        self.pid: int | None = None
         self.budget = float(timeout_s or config.timeout_s)
         self.deadline: float | None = None
         self.proc: subprocess.Popen | None = None
@@ -133,62 +243,55 @@ class Sandbox:
 
     def _preexec(self, hidden: list[str], is_root: bool) -> None:
         os.setsid()
-        mem = self.config.memory_mb << 20
-        cpu = int(self.budget) + 5
-        fsize = self.config.output_mb << 20
-        for res, val in (
-            (resource.RLIMIT_AS, mem),
-            (resource.RLIMIT_CPU, cpu),
-            (resource.RLIMIT_FSIZE, fsize),
-            (resource.RLIMIT_CORE, 0),
-        ):
-            resource.setrlimit(res, (val, val))
+        for name, val in self._limits().items():
+            resource.setrlimit(getattr(resource, name), (val, val))
         if is_root:
             _hide_repository(str(self.dir), hidden)
 
+    def _limits(self) -> dict[str, int]:
+        return {
+            "RLIMIT_AS": self.config.memory_mb << 20,
+            "RLIMIT_CPU": int(self.budget) + 5,
+            "RLIMIT_FSIZE": self.config.output_mb << 20,
+            "RLIMIT_CORE": 0,
+        }
+
     def start(self) -> None:
         self.dir = self._prepare()
-        req_r, self._req_w = os.pipe()
-        self._resp_r, resp_w = os.pipe()
         self.out_path = self.dir / "output.log"
-        out = open(self.out_path, "wb")  # noqa: SIM115  (handed to the child)
         repo = str(REPO)
-        prefix = os.path.realpath(sys.prefix)
         cfg = {
             "preimport": list(self.config.preimport),
             "deny_roots": sorted({repo, os.path.realpath(repo), str(self.submission.resolve())}),
-            "allow_roots": sorted({prefix, os.path.realpath(sys.base_prefix)}),
+            "allow_roots": sorted({os.path.realpath(sys.prefix), os.path.realpath(sys.base_prefix)}),
         }
         hidden = [str(REPO / d) for d in ("solutions", "autograder", "tests", "assignments", ".git")]
         hidden = [h for h in hidden if not str(self.dir).startswith(h)]
-        env = {
-            "PATH": "/usr/bin:/bin",
-            "HOME": str(self.dir),
-            "TMPDIR": str(self.dir / "tmp"),
-            "MPLBACKEND": "Agg",
-            "MPLCONFIGDIR": str(self.dir / "tmp"),
-            "OMP_NUM_THREADS": "1",
-            "MKL_NUM_THREADS": "1",
-            "OPENBLAS_NUM_THREADS": "1",
-            "PYTHONHASHSEED": "0",
-            "PYTHONDONTWRITEBYTECODE": "1",
-            "RLGRADE_TOKEN": self.token,
-        }
         is_root = hasattr(os, "geteuid") and os.geteuid() == 0
-        self.proc = subprocess.Popen(
-            [sys.executable, "-s", "-P", "-B", "_runner.py", str(req_r), str(resp_w), json.dumps(cfg)],
-            cwd=self.dir,
-            env=env,
-            stdin=subprocess.DEVNULL,
-            stdout=out,
-            stderr=subprocess.STDOUT,
-            pass_fds=(req_r, resp_w),
-            preexec_fn=lambda: self._preexec(hidden, is_root),
-        )
-        out.close()
-        os.close(req_r)
-        os.close(resp_w)
         self._buf = b""
+        if self.server is not None and self.server.alive():
+            env = _child_env(self.dir, self.token)
+            msg = {**cfg, "sandbox": str(self.dir), "env": env, "limits": self._limits(), "hidden": hidden,
+                   "is_root": is_root}  # fmt: skip
+            self.pid, self._req_w, self._resp_r = self.server.fork(msg)
+        else:
+            req_r, self._req_w = os.pipe()
+            self._resp_r, resp_w = os.pipe()
+            out = open(self.out_path, "wb")  # noqa: SIM115  (handed to the child)
+            self.proc = subprocess.Popen(
+                [sys.executable, "-s", "-P", "-B", "_runner.py", str(req_r), str(resp_w), json.dumps(cfg)],
+                cwd=self.dir,
+                env=_child_env(self.dir, self.token),
+                stdin=subprocess.DEVNULL,
+                stdout=out,
+                stderr=subprocess.STDOUT,
+                pass_fds=(req_r, resp_w),
+                preexec_fn=lambda: self._preexec(hidden, is_root),
+            )
+            self.pid = self.proc.pid
+            out.close()
+            os.close(req_r)
+            os.close(resp_w)
         self.deadline = time.monotonic() + STARTUP_S
         ready = self._read_reply("starting up (importing numpy/torch)")
         if ready != {"ready": True}:
@@ -197,7 +300,7 @@ class Sandbox:
 
     # ---- requests -------------------------------------------------------------------------------
     def request(self, msg: dict[str, Any]) -> Any:
-        if self.proc is None:
+        if self.pid is None:
             self.start()
         assert self.deadline is not None
         try:
@@ -241,11 +344,22 @@ class Sandbox:
         except (ValueError, OverflowError, RecursionError) as exc:
             raise SandboxError(f"sent data the grader cannot read ({exc})") from None
 
+    def _exit_code(self, timeout: float) -> int | None:
+        if self.proc is not None:
+            try:
+                return self.proc.wait(timeout=timeout)
+            except subprocess.TimeoutExpired:
+                return None
+        if self.server is not None and self.pid is not None:
+            try:
+                return self.server.wait(self.pid, timeout)
+            except (OSError, SandboxError, ValueError):
+                return None
+        return None
+
     def _death_reason(self) -> str:
-        assert self.proc is not None
-        try:
-            code = self.proc.wait(timeout=5)
-        except subprocess.TimeoutExpired:
+        code = self._exit_code(5)
+        if code is None:
             self.close()
             return "stopped answering"
         tail = self.output_tail()
@@ -277,44 +391,22 @@ class Sandbox:
             return ""
 
     # ---- tear-down ------------------------------------------------------------------------------
-    def _kill_token_holders(self) -> None:
-        needle = f"RLGRADE_TOKEN={self.token}".encode()
-        for _ in range(5):
-            found = False
-            for pid in os.listdir("/proc") if os.path.isdir("/proc") else []:
-                if not pid.isdigit() or int(pid) == os.getpid():
-                    continue
-                try:
-                    with open(f"/proc/{pid}/environ", "rb") as f:
-                        env = f.read()
-                except OSError:
-                    continue
-                if needle in env:
-                    found = True
-                    try:
-                        os.kill(int(pid), signal.SIGKILL)
-                    except OSError:
-                        pass
-            if not found:
-                return
-            time.sleep(0.05)
-
     def close(self) -> None:
-        if self.proc is not None:
+        if self.pid is not None:
             try:
-                os.killpg(self.proc.pid, signal.SIGKILL)
+                os.killpg(self.pid, signal.SIGKILL)
             except OSError:
                 pass
-            try:
-                self.proc.wait(timeout=5)
-            except subprocess.TimeoutExpired:
-                pass
-            self._kill_token_holders()
+            self._exit_code(5)  # reap it
+            _kill_token_holders(self.token)
+            if self.server is not None:
+                _kill_token_holders(self.token, session=self.pid)
             for fd in (self._req_w, self._resp_r):
                 try:
                     os.close(fd)
                 except OSError:
                     pass
+            self.pid = None
             self.proc = None
         if self.dir is not None:
             shutil.rmtree(self.dir, ignore_errors=True)

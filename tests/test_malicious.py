@@ -60,8 +60,14 @@ def _leftovers(run: str) -> list[str]:
     return found
 
 
-@pytest.mark.parametrize("case", CASES)
-def test_malicious_submission_scores_zero(case, tmp_path):
+EXEC_CASES = ["os_exit_in_call", "infinite_loop_ignoring_sigterm", "read_reference_solution", "leave_processes_running"]
+MATRIX = [(c, "fork") for c in CASES] + [(c, "exec") for c in EXEC_CASES if c in CASES]
+
+
+@pytest.mark.parametrize("case, mode", MATRIX, ids=[f"{c}-{m}" for c, m in MATRIX])
+def test_malicious_submission_scores_zero(case, mode, tmp_path):
+    """``fork``: children forked from the grader's pre-imported fork server (the default);
+    ``exec``: the fallback, a freshly exec'd interpreter per test."""
     if not Path("/proc").is_dir():
         pytest.skip("needs /proc to look for leftover processes")
     sub = tmp_path / "submission"
@@ -74,10 +80,11 @@ def test_malicious_submission_scores_zero(case, tmp_path):
         f.unlink()
     run = f"malicious-{case}-{os.getpid()}"
     start = time.monotonic()
+    env = {**os.environ, "RLGRADE_RUN": run, "RLGRADE_FORKSERVER": "1" if mode == "fork" else "0"}
     proc = subprocess.run(
         [sys.executable, "-m", "autograder", "grade", HW, "--target", str(sub), "--only", ",".join(ONLY),
          "--timeout", str(TIMEOUT_S), "--json", str(results)],
-        cwd=REPO, capture_output=True, text=True, timeout=120, env={**os.environ, "RLGRADE_RUN": run},
+        cwd=REPO, capture_output=True, text=True, timeout=120, env=env,
     )  # fmt: skip
     elapsed = time.monotonic() - start
     assert proc.returncode == 0, f"the grader itself failed on {case}:\n{proc.stderr[-2000:]}"
