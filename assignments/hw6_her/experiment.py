@@ -1,0 +1,131 @@
+"""Experiments of hw6: ``python -m solutions.hw6_her.experiment NAME [--seed S] [--out DIR] [flags]``.
+
+- ``bitflip --bits N [--no-her]``: goal-conditioned DQN on bit flipping (success-rate curve);
+- ``bitflip_compare --bits N``: the same with and without HER, one plot;
+- ``reacher --steps N [--no-her]``: SAC (+ HER) on the sparse-reward goal Reacher.
+
+Each writes ``metrics.json`` with ``success_rate`` (greedy or deterministic policy, 100 evaluation
+episodes with fresh goals) and the curves, and PNG plots next to it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+from rlcourse.experiment import Experiment, main
+from rlcourse.plotting import savefig
+
+from .dqn import BitFlipDQNConfig
+from .dqn import train as train_bitflip
+from .sac_her import ReacherHERConfig
+from .sac_her import train as train_reacher
+
+
+def _first_reaching(xs: list[float], ys: list[float], level: float) -> float | None:
+    """The first x whose y reaches ``level`` (None if none does)."""
+    return next((float(x) for x, y in zip(xs, ys) if y >= level), None)
+
+
+def _bitflip_metrics(out: dict) -> dict:
+    return {
+        "success_rate": out["success_rate"],
+        "train_seconds": out["train_seconds"],
+        "train_cpu_seconds": out["train_cpu_seconds"],
+        "cycles_run": out["cycles_run"],
+        "cpu_seconds_to_success_0.95": _first_reaching(out["eval_cpu_seconds"], out["eval_success"], 0.95),
+        "seconds_to_success_0.95": _first_reaching(out["eval_seconds"], out["eval_success"], 0.95),
+        "episodes_to_success_0.95": _first_reaching(out["eval_episodes_seen"], out["eval_success"], 0.95),
+        **{k: out[k] for k in ("eval_cycles", "eval_success", "eval_seconds", "eval_cpu_seconds",
+                               "eval_episodes_seen")},
+    }
+
+
+def run_bitflip(config: BitFlipDQNConfig, out: Path) -> dict:
+    res = train_bitflip(config)
+    fig, axes = plt.subplots(1, 2, figsize=(9, 3.4))
+    label = "DQN + HER" if config.her else "DQN"
+    axes[0].plot(res["eval_episodes_seen"], res["eval_success"], label=label)
+    axes[0].set_xlabel("training episodes")
+    axes[1].plot(res["eval_cpu_seconds"], res["eval_success"], label=label)
+    axes[1].set_xlabel("training seconds (CPU time, one thread)")
+    for ax in axes:
+        ax.set_ylabel("greedy success rate")
+        ax.set_ylim(-0.02, 1.02)
+        ax.legend()
+    fig.suptitle(f"bit flipping, {config.bits} bits")
+    savefig(fig, out, "success")
+    return _bitflip_metrics(res)
+
+
+@dataclass
+class BitFlipCompareConfig:
+    """Bit flipping with and without hindsight relabelling, same budget, one plot."""
+
+    seed: int = 0
+    """random seed for python, numpy, torch and the environments"""
+    bits: int = 15
+    """number of bits"""
+    cycles: int | None = None
+    """training cycles per run (None: 50 * bits)"""
+    max_seconds: float | None = 60.0
+    """training budget of each run, seconds of CPU time (equal to wall-clock on an idle core; None: no limit)"""
+
+
+def run_bitflip_compare(config: BitFlipCompareConfig, out: Path) -> dict:
+    runs = {}
+    for her in (True, False):
+        cfg = BitFlipDQNConfig(seed=config.seed, bits=config.bits, her=her, cycles=config.cycles,
+                               max_seconds=config.max_seconds)
+        runs["her" if her else "no_her"] = _bitflip_metrics(train_bitflip(cfg))
+    fig, ax = plt.subplots(figsize=(5, 3.4))
+    for key, label in (("her", "DQN + HER (future, k = 4)"), ("no_her", "DQN")):
+        ax.plot(runs[key]["eval_cpu_seconds"], runs[key]["eval_success"], label=label)
+    ax.set_xlabel("training seconds (CPU time, one thread)")
+    ax.set_ylabel("greedy success rate")
+    ax.set_ylim(-0.02, 1.02)
+    ax.set_title(f"bit flipping, {config.bits} bits")
+    ax.legend()
+    savefig(fig, out, "her_vs_dqn")
+    return {"success_rate": runs["her"]["success_rate"], "success_rate_no_her": runs["no_her"]["success_rate"],
+            "runs": runs}
+
+
+def run_reacher(config: ReacherHERConfig, out: Path) -> dict:
+    res = train_reacher(config)
+    fig, ax = plt.subplots(figsize=(5, 3.4))
+    ax.plot(res["eval_steps"], res["eval_success"], marker="o", label="SAC + HER" if config.her else "SAC")
+    ax.axhline(0.9, color="gray", lw=0.8, ls="--")
+    ax.set_xlabel("environment steps")
+    ax.set_ylabel("success rate (deterministic policy)")
+    ax.set_ylim(-0.02, 1.02)
+    ax.set_title(f"GoalReacher, threshold {config.distance_threshold}")
+    ax.legend()
+    savefig(fig, out, "success")
+    train_success = np.asarray(res["train_success"], dtype=float)
+    return {
+        "success_rate": res["success_rate"],
+        "train_seconds": res["train_seconds"],
+        "train_cpu_seconds": res["train_cpu_seconds"],
+        "steps_to_success_0.9": _first_reaching(res["eval_steps"], res["eval_success"], 0.9),
+        "train_success_last_20_episodes": float(train_success[-20:].mean()) if len(train_success) else 0.0,
+        **{k: res[k] for k in ("eval_steps", "eval_success", "eval_seconds", "eval_cpu_seconds", "train_success")},
+        "config_sac": dataclasses.asdict(res["agent"].config),
+    }
+
+
+EXPERIMENTS = [
+    Experiment("bitflip", BitFlipDQNConfig, run_bitflip,
+               "goal-conditioned DQN on bit flipping (--no-her: without HER)"),
+    Experiment("bitflip_compare", BitFlipCompareConfig, run_bitflip_compare,
+               "bit flipping with and without HER, one plot", lecture_args=("--bits", "15")),
+    Experiment("reacher", ReacherHERConfig, run_reacher, "SAC + HER on GoalReacher-v0 (--no-her: without HER)",
+               lecture_args=("--steps", "10000")),
+]
+
+if __name__ == "__main__":
+    main(EXPERIMENTS, prog="python -m solutions.hw6_her.experiment")

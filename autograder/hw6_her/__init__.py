@@ -1,0 +1,5 @@
+"""Graded tests of hw6_her: hindsight relabelling invariants, the goal-conditioned target, bit flipping."""
+
+from autograder.sandbox import SandboxConfig
+
+SANDBOX = SandboxConfig(preimport=("numpy", "torch", "gymnasium"), timeout_s=20, memory_mb=3072)
