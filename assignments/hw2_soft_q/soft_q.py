@@ -1,0 +1,227 @@
+"""Soft values, Boltzmann policies, soft value iteration and tabular soft Q-learning (Parts 1-3).
+
+Maximum-entropy RL (Haarnoja et al., 2017, Eq. 2) maximizes
+``sum_t E[r(s_t, a_t) + alpha * H(pi(. | s_t))]``. Its optimal Q-function satisfies the soft
+Bellman equation (Eq. 5)
+
+    Q(s, a) = r(s, a) + gamma * E_{s' ~ P(. | s, a)} [V(s')],   V(s) = alpha * log sum_a exp(Q(s, a) / alpha)   (Eq. 4)
+
+and the optimal policy is the Boltzmann (energy-based) policy ``pi(a | s) = exp((Q(s, a) - V(s)) / alpha)``
+(Eq. 6, Theorem 1). Everything here is numpy on small tables: ``P[s, a, s']``, ``R[s, a]``.
+
+Episodes that terminate are handled by the transition tensor: ``P[s, a, :]`` may sum to less
+than one, and the missing mass is the probability that the episode terminates after ``(s, a)``,
+where the future is worth 0. A terminal state therefore never needs a value of its own.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import gymnasium as gym
+import numpy as np
+
+from rlcourse.logger import progress
+from rlcourse.seeding import seed_env, seed_everything
+
+
+@dataclass
+class TabularSoftQConfig:
+    """Tabular soft Q-learning from sampled transitions of a small gridworld."""
+
+    seed: int = 0
+    """random seed for numpy and the environment"""
+    env_id: str = "rlcourse/GridWorld-v0"
+    """a Gymnasium id of a tabular environment with ``transition_matrix()`` and ``reward_matrix()``"""
+    slip: float = 0.1
+    """GridWorld: probability that a move is replaced by a uniformly random action"""
+    step_reward: float = -0.1
+    """GridWorld: reward of every step that does not enter the goal (the goal pays 1)"""
+    alpha: float = 0.1
+    """entropy temperature"""
+    gamma: float = 0.9
+    """discount factor"""
+    total_steps: int = 30_000
+    """environment steps"""
+    lr: float = 1.0
+    """initial step size; the step for a pair visited n times is lr / n ** lr_decay"""
+    lr_decay: float = 0.55
+    """exponent of the step-size decay (in (0.5, 1] the Robbins-Monro conditions hold)"""
+    epsilon: float = 0.3
+    """probability of a uniformly random action instead of a Boltzmann one (keeps every pair visited)"""
+    show_progress: bool | None = None
+    """progress bar (None: only on a terminal)"""
+
+
+def make_env(config: TabularSoftQConfig) -> gym.Env:
+    """The tabular environment (its unwrapped env exposes ``transition_matrix()`` and ``reward_matrix()``)."""
+    return gym.make(config.env_id, slip=config.slip, step_reward=config.step_reward)
+
+
+# ---------------------------------------------------------------- the math you implement
+
+
+def soft_value(q: np.ndarray, alpha: float) -> np.ndarray:
+    """The soft value ``V = alpha * log sum_a exp(Q[..., a] / alpha)`` (Eq. 4), over the last axis.
+
+    Must be exact and finite for ``|Q|`` up to ``1e4`` and ``alpha`` down to ``1e-4`` (where
+    ``Q / alpha`` overflows ``exp``): factor out the max over actions first.
+
+    Args:
+        q: ``(..., A)`` float array of Q-values.
+        alpha: temperature, > 0.
+
+    Returns:
+        ``(...)`` float64 array (a 0-d array for a single row).
+    """
+    q = np.asarray(q, dtype=np.float64)
+    if alpha <= 0:
+        raise ValueError(f"alpha must be positive, got {alpha}")
+    raise NotImplementedError("TODO(student): factor the max over actions out of the exp, then add it back")
+
+
+def boltzmann_policy(q: np.ndarray, alpha: float) -> np.ndarray:
+    """The energy-based policy ``pi(a | s) = exp((Q(s, a) - V(s)) / alpha)`` (Eq. 6), over the last axis.
+
+    Args:
+        q: ``(..., A)`` float array of Q-values.
+        alpha: temperature, > 0.
+
+    Returns:
+        ``(..., A)`` float64 probabilities that sum to one over the last axis.
+    """
+    q = np.asarray(q, dtype=np.float64)
+    if alpha <= 0:
+        raise ValueError(f"alpha must be positive, got {alpha}")
+    raise NotImplementedError("TODO(student): Eq. 6, using soft_value for V")
+
+
+def soft_value_iteration(
+    P: np.ndarray, R: np.ndarray, gamma: float, alpha: float, tol: float = 1e-10, max_iters: int = 100_000
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Iterate the soft Bellman backup ``Q <- R + gamma * P V(Q)`` to its fixed point (Eq. 5).
+
+    The backup is a gamma-contraction in the sup norm (Haarnoja et al., 2017, Appendix A.2), so
+    starting from ``Q = 0`` and stopping when ``max |Q_new - Q| < tol`` gives ``Q`` within
+    ``tol * gamma / (1 - gamma)`` of the fixed point.
+
+    Args:
+        P: ``(S, A, S)`` transition probabilities ``P[s, a, s']``; rows may sum to less than one
+            (the rest is termination).
+        R: ``(S, A)`` expected rewards.
+        gamma: discount in [0, 1).
+        alpha: temperature, > 0.
+        tol: stopping threshold on the sup-norm change of ``Q``.
+        max_iters: give up (``RuntimeError``) after this many backups.
+
+    Returns:
+        ``(Q, V, pi)``: soft Q-values ``(S, A)``, soft values ``(S,)`` and the Boltzmann policy ``(S, A)``.
+    """
+    P, R = np.asarray(P, dtype=np.float64), np.asarray(R, dtype=np.float64)
+    S, A = R.shape
+    if P.shape != (S, A, S):
+        raise ValueError(f"P must have shape {(S, A, S)} to match R {R.shape}, got {P.shape}")
+    if not 0 <= gamma < 1:
+        raise ValueError(f"gamma must be in [0, 1), got {gamma}")
+    raise NotImplementedError(
+        "TODO(student): iterate the soft Bellman backup from Q = 0 until the sup-norm change is below tol"
+    )
+
+
+def soft_q_learning_update(
+    q: np.ndarray, s: int, a: int, r: float, s_next: int, terminated: bool, alpha: float, gamma: float, lr: float
+) -> np.ndarray:
+    """One tabular soft Q-learning step on the sampled transition ``(s, a, r, s_next)``, in place.
+
+    ``Q[s, a] += lr * (r + gamma * (1 - terminated) * V(Q[s_next]) - Q[s, a])`` with the soft
+    value ``V`` of :func:`soft_value`: a stochastic-approximation version of the soft Bellman
+    backup (Haarnoja et al., 2017, Eq. 8 with the exact soft value over a finite action set).
+
+    Args:
+        q: ``(S, A)`` float64 table, updated in place.
+        s, a, r, s_next: the transition.
+        terminated: True when the episode ended in a terminal state (a time limit is *not* one).
+        alpha, gamma, lr: temperature, discount, step size.
+
+    Returns:
+        ``q`` itself (after the update).
+    """
+    raise NotImplementedError(
+        "TODO(student): a soft TD target from q[s_next] (none past a terminal state); move q[s, a] towards it"
+    )
+
+
+# ---- given: do not edit below ----
+
+
+def hard_value_iteration(
+    P: np.ndarray, R: np.ndarray, gamma: float, tol: float = 1e-10, max_iters: int = 100_000
+) -> tuple[np.ndarray, np.ndarray]:
+    """Standard value iteration ``Q <- R + gamma * P max_a Q``: the ``alpha -> 0`` limit. Returns ``(Q, V)``."""
+    P, R = np.asarray(P, dtype=np.float64), np.asarray(R, dtype=np.float64)
+    q = np.zeros_like(R)
+    for _ in range(max_iters):
+        q_new = R + gamma * P @ q.max(axis=1)
+        if np.max(np.abs(q_new - q)) < tol:
+            return q_new, q_new.max(axis=1)
+        q = q_new
+    raise RuntimeError(f"value iteration did not converge in {max_iters} iterations")
+
+
+def tabular_model(env: gym.Env) -> tuple[np.ndarray, np.ndarray]:
+    """``(P, R)`` of a tabular environment, in the convention of this module.
+
+    The environment's model makes terminal states absorbing (with reward 0); here entering one
+    ends the episode instead (``P[:, :, terminal] = 0``). The two differ in max-entropy RL: an
+    absorbing state would keep paying the entropy bonus ``alpha * log A`` forever, an ended
+    episode pays nothing, which is what a learner that stops bootstrapping at ``terminated`` sees.
+    """
+    base = env.unwrapped
+    P = np.array(base.transition_matrix(), dtype=np.float64)
+    R = np.array(base.reward_matrix(), dtype=np.float64)
+    if hasattr(base, "terminal_mask"):
+        P[:, :, np.asarray(base.terminal_mask(), dtype=bool)] = 0.0
+    return P, R
+
+
+def train_tabular(config: TabularSoftQConfig) -> dict:
+    """Tabular soft Q-learning on ``config.env_id`` with an epsilon-Boltzmann behaviour policy.
+
+    Soft Q-learning is off-policy, so any behaviour that keeps visiting every pair converges to
+    the soft-optimal Q; the Boltzmann policy of the current Q is the natural one (Section 3).
+    Returns the learned ``q`` and, every 1000 steps, its sup-norm error to soft value iteration
+    (NaN until :func:`soft_value_iteration` is implemented).
+    """
+    rng = seed_everything(config.seed)
+    env = make_env(config)
+    obs, _ = seed_env(env, config.seed)
+    P, R = tabular_model(env)
+    try:  # only for the error curve: Part 3 does not depend on Part 2
+        q_star, _, _ = soft_value_iteration(P, R, config.gamma, config.alpha)
+    except NotImplementedError:
+        q_star = np.full(R.shape, np.nan)
+    S, A = R.shape
+    q = np.zeros((S, A))
+    visits = np.zeros((S, A))
+    errors, error_steps = [], []
+    bar = progress(config.total_steps, "tabular soft Q-learning",
+                   disable=None if config.show_progress is None else not config.show_progress)
+    s = int(obs)
+    for step in range(config.total_steps):
+        if rng.random() < config.epsilon:
+            a = int(rng.integers(A))
+        else:
+            a = int(rng.choice(A, p=boltzmann_policy(q[s], config.alpha)))
+        s_next, r, terminated, truncated, _ = env.step(a)
+        visits[s, a] += 1
+        lr = config.lr / visits[s, a] ** config.lr_decay
+        soft_q_learning_update(q, s, a, float(r), int(s_next), bool(terminated), config.alpha, config.gamma, lr)
+        s = int(s_next)
+        if terminated or truncated:
+            s = int(env.reset()[0])
+        if (step + 1) % 1000 == 0:
+            errors.append(float(np.max(np.abs(q - q_star)[visits > 0])))
+            error_steps.append(step + 1)
+        bar.update(1)
+    bar.close()
+    return {"q": q, "q_star": q_star, "visits": visits, "errors": errors, "error_steps": error_steps}

@@ -1,0 +1,9 @@
+"""Graded tests of hw2_soft_q (numpy for Parts 1-3, torch and gymnasium for Parts 4-5)."""
+
+from autograder.sandbox import SandboxConfig
+
+SANDBOX = SandboxConfig(
+    preimport=("numpy", "scipy.special", "torch", "gymnasium", "gymnasium.envs.classic_control", "rlcourse"),
+    timeout_s=30,
+    memory_mb=4096,
+)

@@ -1,0 +1,100 @@
+"""Part 4: soft DQN (targets, loss, Boltzmann sampling, a seeded learning check)."""
+
+import numpy as np
+
+from autograder.api import graded
+from autograder.hw2_soft_q.references import boltzmann, run_sections, soft_v
+
+
+def _huber(x: np.ndarray) -> float:
+    ax = np.abs(x)
+    return float(np.mean(np.where(ax < 1.0, 0.5 * x**2, ax - 0.5)))
+
+
+def _soft_td_target(sub, grade):
+    """soft_td_target: r + gamma * (1 - terminated) * alpha * logsumexp(Q'(s') / alpha)"""
+    rng = np.random.default_rng(5)
+    r = rng.normal(size=6)
+    q_next = rng.normal(size=(6, 3)) * 4
+    term = np.array([0, 1, 0, 0, 1, 0], dtype=np.float64)
+    gamma, alpha = 0.9, 0.5
+    got = grade.array(sub.probe("call_torch", "soft_dqn.soft_td_target", r, q_next, term, gamma, alpha),
+                      shape=(6,), name="soft_td_target")
+    expected = r + gamma * (1 - term) * soft_v(q_next, alpha)
+    hint = ""
+    if np.allclose(got, r + gamma * (1 - term) * q_next.max(1)):
+        hint = " (this is the hard max target of DQN)"
+    elif np.allclose(got, r + gamma * (1 - term) * alpha * np.log(np.exp(q_next).sum(1))):
+        hint = " (alpha is missing inside the logsumexp: logsumexp(Q / alpha))"
+    elif np.allclose(got, r + gamma * soft_v(q_next, alpha)):
+        hint = " (terminated transitions must not bootstrap)"
+    grade.part(2, np.allclose(got, expected, atol=1e-8), f"soft_td_target is off{hint}")
+
+
+def _soft_dqn_loss(sub, grade):
+    """soft_dqn_loss: Huber loss of Q(s, a) against the soft target from the *target* network"""
+    out = sub.probe("soft_dqn_loss_case", seed=3, gamma=0.9, alpha=0.5)
+    a = out["action"].astype(int)
+    q_sa = out["q_obs"][np.arange(len(a)), a]
+    y_target = out["reward"] + 0.9 * (1 - out["terminated"]) * soft_v(out["q_next_target"], 0.5)
+    y_online = out["reward"] + 0.9 * (1 - out["terminated"]) * soft_v(out["q_next_online"], 0.5)
+    expected = _huber(q_sa - y_target)
+    loss = out["loss"]
+    hint = ""
+    if np.isclose(loss, _huber(q_sa - y_online), rtol=1e-4):
+        hint = ": the target was computed with the online network; use target_net for Q(s', .)"
+    elif np.isclose(loss, float(np.mean((q_sa - y_target) ** 2)), rtol=1e-4):
+        hint = ": this is the mean squared error; use nn.functional.smooth_l1_loss (Huber)"
+    grade.part(2, np.isclose(loss, expected, rtol=1e-4, atol=1e-6),
+               f"soft_dqn_loss = {loss:.6f}, expected {expected:.6f}{hint}")
+    grade.part(1, out["q_grad_sq"] > 0 and out["target_grad_sq"] == 0,
+               "gradients must flow into q_net only: compute the target under torch.no_grad() (or detach it)")
+
+
+def _sample_boltzmann_frequencies(sub, grade):
+    """sample_boltzmann: action frequencies match softmax(Q / alpha) (20,000 draws per row)"""
+    q = np.array([[1.0, 0.0, -1.0], [0.2, 0.3, 0.25], [50.0, 49.0, 0.0]])
+    alpha, n = 0.5, 20_000
+    counts = np.asarray(sub.probe("sample_boltzmann_counts", q, alpha, n), dtype=np.float64)
+    grade.check(counts.shape == q.shape, f"expected counts of shape {q.shape}, got {counts.shape}")
+    p = boltzmann(q, alpha)
+    sigma = np.sqrt(n * p * (1 - p)) + 1.0
+    ok = np.all(np.abs(counts - n * p) < 5 * sigma)
+    hint = ""
+    if np.all(np.abs(counts - n * boltzmann(q, 1.0)) < 5 * sigma):
+        hint = " (they match softmax(Q): divide by alpha)"
+    grade.part(2, ok, f"frequencies {np.round(counts / n, 3).tolist()} differ from softmax(Q / alpha) = "
+               f"{np.round(p, 3).tolist()}{hint}")
+
+
+@graded(points=7, visibility="visible")
+def test_soft_dqn_math(sub, grade):
+    """soft DQN: the soft TD target, the Huber loss with the target network, Boltzmann sampling"""
+    run_sections(grade, [
+        (2, lambda: _soft_td_target(sub, grade)),
+        (3, lambda: _soft_dqn_loss(sub, grade)),
+        (2, lambda: _sample_boltzmann_frequencies(sub, grade)),
+    ])
+
+
+@graded(points=3, visibility="hidden", timeout=90)
+def test_soft_dqn_learns_two_arm_chain(sub, grade):
+    """train: soft DQN learns Q* of a one-state chain with a 5-step time limit (no terminal states)
+
+    One state, two actions paying 1 and 0, gamma = 0.5, alpha = 1, episodes truncated after 5 steps
+    and never terminated, so Q* = r + gamma * alpha * logsumexp(r / alpha) / (1 - gamma) = (2.313, 1.313).
+    Reference over seeds 0-9 (3,000 steps): max |Q - Q*| in [2.9e-6, 4.0e-6] (the problem is
+    noiseless). Treating truncation as termination gives about (1.88, 0.89), a hard max (2.00, 1.00).
+    Threshold 0.1.
+    """
+    q = grade.array(sub.probe("soft_dqn_two_arm", seed=4, alpha=1.0, gamma=0.5, total_steps=3000, time_limit=5),
+                    shape=(2,), name="learned Q(s, .)")
+    r = np.array([1.0, 0.0])
+    v = soft_v(r, 1.0) / 0.5
+    q_star = r + 0.5 * v
+    err = float(np.max(np.abs(q - q_star)))
+    hint = ""
+    if np.all(q < q_star - 0.1):
+        hint = (": the values are too low; a time-limit truncation is not a terminal state (store `terminated`, "
+                "not `terminated or truncated`), and the soft value exceeds the max")
+    grade.part(3, err < 0.1, f"learned Q = {np.round(q, 3).tolist()}, expected {np.round(q_star, 3).tolist()}{hint}")

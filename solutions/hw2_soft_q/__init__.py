@@ -1,0 +1,1 @@
+"""hw2: maximum-entropy RL and soft Q-learning (tabular, soft DQN, amortized SVGD)."""
