@@ -29,5 +29,9 @@ def main() -> dict:
     out = {"sandbox_roundtrip": sandbox_roundtrip()}
     for hw in assignments():
         res = grade_homework(hw, REPO / "solutions" / hw)
-        out[hw] = {"seconds": round(res.seconds, 2), "tests": len(res.tests), "score": f"{res.score:g}/{res.max_score:g}"}
+        out[hw] = {
+            "seconds": round(res.seconds, 2),
+            "tests": len(res.tests),
+            "score": f"{res.score:g}/{res.max_score:g}",
+        }
     return out

@@ -22,7 +22,9 @@ def test_bundle_grades_a_submission(tmp_path):
     sub = tmp_path / "submission"
     shutil.copytree(REPO / "solutions" / "hw1_info_theory", sub, ignore=shutil.ignore_patterns("__pycache__"))
     src = tmp_path / "source"
-    detect = subprocess.run([sys.executable, "-m", "autograder.detect", str(sub)], cwd=src, capture_output=True, text=True)
+    detect = subprocess.run(
+        [sys.executable, "-m", "autograder.detect", str(sub)], cwd=src, capture_output=True, text=True
+    )
     assert detect.stdout.strip() == "hw1_info_theory", detect.stderr
     out = tmp_path / "results.json"
     proc = subprocess.run(
