@@ -150,6 +150,6 @@ def test_generated_stubs_pass_ruff():
 def test_stub_convention_is_uniform():
     for path in (REPO / "assignments").rglob("*.py"):
         for no, line in enumerate(path.read_text().splitlines(), 1):
-            bare = "NotImplementedError" in line and "TODO(student)" not in line
+            bare = "raise NotImplementedError" in line and "TODO(student)" not in line
             if bare and line.strip() != "raise NotImplementedError(":
                 raise AssertionError(f"{path}:{no}: stubs raise NotImplementedError('TODO(student): ...')")
