@@ -1,9 +1,11 @@
 """Child side of one graded test: runs in the sandbox, never trusted by the grader.
 
-The grader starts ``python _runner.py REQ_FD RESP_FD CONFIG_JSON`` with the sandbox as its working
-directory. The runner pre-imports the trusted libraries, installs an audit hook (no subprocesses,
-forks, ctypes loading, sockets or signals to other processes; no reads of the repository and no
-writes outside the sandbox), then answers requests one JSON line at a time::
+The grader either starts ``python _runner.py REQ_FD RESP_FD CONFIG_JSON`` with the sandbox as its
+working directory, or ``python _runner.py --fork-server CTL_FD CONFIG_JSON`` once per grading run and
+has it fork one child per test (``fork_server`` below). The runner pre-imports the trusted libraries,
+installs an audit hook (no subprocesses, forks, ctypes loading, sockets or signals to other
+processes; reads only from the sandbox, the interpreter and system folders; no writes outside the
+sandbox), then answers requests one JSON line at a time::
 
     {"op": "call", "target": "info_theory.entropy", "args": [...], "kwargs": {...}}
     {"op": "probe", "target": "name", "args": [...], "kwargs": {...}}

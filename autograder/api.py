@@ -105,6 +105,22 @@ class Grade:
             raise Fail(f"{name} should be a single number, got shape {arr.shape}")
         return float(arr.reshape(()))
 
+    def sections(self, sections: list[tuple[float, Callable[[], Any]]]) -> None:
+        """Run independent sections of one test, each worth its points.
+
+        ``sections`` is a list of ``(points, fn)``; ``fn()`` awards exactly ``points`` through
+        :meth:`part`. A section that stops early (a ``Fail``, or an exception in the student's code)
+        loses its remaining points with that message, and the next section still runs, so one
+        unfinished function does not cost the points of the others.
+        """
+        for points, fn in sections:
+            start = len(self.parts)
+            try:
+                fn()
+            except (Fail, StudentError) as exc:
+                done = sum(p.points for p in self.parts[start:])
+                self.part(points - done, False, str(exc))
+
     def score(self) -> float:
         return sum(p.points for p in self.parts if p.passed)
 

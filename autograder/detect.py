@@ -8,13 +8,15 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from autograder.runner import assignments
+
 REPO = Path(__file__).resolve().parent.parent
 
 
 def detect(folder: Path) -> str:
     names = {p.name for p in Path(folder).rglob("*.py")}
     best, overlap = "", 0
-    for hw in sorted(p.name for p in (REPO / "autograder").iterdir() if p.is_dir() and p.name.startswith("hw")):
+    for hw in assignments():
         handout = REPO / "assignments" / hw
         ref = {p.name for p in handout.rglob("*.py")} - {"__init__.py", "experiment.py"} if handout.is_dir() else set()
         n = len(names & ref)

@@ -6,8 +6,11 @@ held to:
 
 - a wall-clock limit enforced by the grader (SIGKILL, so ignoring SIGTERM does not help), RLIMIT_CPU,
   RLIMIT_AS (memory), RLIMIT_FSIZE (output floods and huge files), RLIMIT_CORE = 0;
-- its own session and process group, and an environment token: every process carrying the token is
-  killed when the test ends, so nothing outlives it;
+- its own session and process group, and an environment token: every process of the test's session
+  or carrying the token is killed when the test ends, so nothing outlives it;
+- children are forked from a per-run :class:`ForkServer` that pre-imported the heavy libraries
+  (``RLGRADE_FORKSERVER=0``: exec a fresh interpreter per test instead); either way the limits,
+  namespace and hook are in place before the first request;
 - an audit hook (see ``_runner.py``): no subprocesses, forks, ctypes, sockets or signals; no reads of
   the repository (solutions, tests, expected values) and no writes outside the sandbox;
 - when the grader runs as root (the grading container), a private mount namespace in which the
@@ -37,6 +40,7 @@ from pathlib import Path
 from typing import Any
 
 from autograder import wire
+from autograder._runner import hide_repository
 
 REPO = Path(__file__).resolve().parent.parent
 RUNNER = Path(__file__).with_name("_runner.py")
@@ -79,12 +83,6 @@ class StudentError(Exception):
         else:
             text = f"{target} raised {kind}: {message}{loc}"
         super().__init__(text)
-
-
-def _hide_repository(sandbox: str, hidden: list[str]) -> None:
-    from autograder._runner import hide_repository
-
-    hide_repository(sandbox, hidden)
 
 
 class ForkServer:
@@ -224,7 +222,6 @@ class Sandbox:
         self.dir: Path | None = None
         # every process of this test carries the token; RLGRADE_RUN lets a caller find its own
         self.token = f"{os.environ.get('RLGRADE_RUN', 'run')}.{secrets.token_hex(8)}"
-        self.used_s = 0.0
 
     # ---- set-up -------------------------------------------------------------------------------
     def _prepare(self) -> Path:
@@ -246,7 +243,7 @@ class Sandbox:
         for name, val in self._limits().items():
             resource.setrlimit(getattr(resource, name), (val, val))
         if is_root:
-            _hide_repository(str(self.dir), hidden)
+            hide_repository(str(self.dir), hidden)
 
     def _limits(self) -> dict[str, int]:
         return {

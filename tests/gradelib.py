@@ -12,11 +12,10 @@ import sys
 import tempfile
 from pathlib import Path
 
+from autograder.runner import assignments
+
 REPO = Path(__file__).resolve().parent.parent
-
-
-def assignments() -> list[str]:
-    return sorted(p.name for p in (REPO / "autograder").iterdir() if p.is_dir() and p.name.startswith("hw"))
+__all__ = ["REPO", "assignments", "by_test", "grade", "grade_batch"]
 
 
 def grade_batch(jobs: list[dict], timeout: float = 900) -> list[dict]:

@@ -69,22 +69,3 @@ def gridworld_model(slip: float, step_reward: float):
     P, R = env.transition_matrix(), env.reward_matrix()
     P[:, :, env.terminal_mask()] = 0.0
     return P, R, env.terminal_mask()
-
-
-def run_sections(grade, sections) -> None:
-    """Run independent sections of one graded test, each worth its points.
-
-    ``sections`` is a list of ``(points, fn)``; ``fn()`` awards exactly ``points`` through
-    ``grade.part``. A section that stops early (an exception in the student's code, a wrong
-    shape) loses its remaining points with that message, and the next section still runs, so one
-    unfinished function does not cost the points of the others.
-    """
-    from autograder.api import Fail, StudentError
-
-    for points, fn in sections:
-        start = len(grade.parts)
-        try:
-            fn()
-        except (Fail, StudentError) as exc:
-            done = sum(p.points for p in grade.parts[start:])
-            grade.part(points - done, False, str(exc))

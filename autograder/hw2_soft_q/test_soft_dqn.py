@@ -3,7 +3,7 @@
 import numpy as np
 
 from autograder.api import graded
-from autograder.hw2_soft_q.references import boltzmann, run_sections, soft_v
+from autograder.hw2_soft_q.references import boltzmann, soft_v
 
 
 def _huber(x: np.ndarray) -> float:
@@ -70,7 +70,7 @@ def _sample_boltzmann_frequencies(sub, grade):
 @graded(points=7, visibility="visible")
 def test_soft_dqn_math(sub, grade):
     """soft DQN: the soft TD target, the Huber loss with the target network, Boltzmann sampling"""
-    run_sections(grade, [
+    grade.sections([
         (2, lambda: _soft_td_target(sub, grade)),
         (3, lambda: _soft_dqn_loss(sub, grade)),
         (2, lambda: _sample_boltzmann_frequencies(sub, grade)),

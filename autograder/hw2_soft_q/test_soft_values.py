@@ -8,7 +8,6 @@ from autograder.hw2_soft_q.references import (
     gridworld_model,
     hard_value_iteration,
     random_mdp,
-    run_sections,
     soft_policy_iteration,
     soft_v,
 )
@@ -128,7 +127,7 @@ def _soft_vi_gridworld(sub, grade):
 @graded(points=8, visibility="visible")
 def test_soft_value_and_boltzmann_policy(sub, grade):
     """soft_value and boltzmann_policy: scipy's logsumexp and softmax, stable for |Q| = 1e4, alpha = 1e-4"""
-    run_sections(grade, [
+    grade.sections([
         (3, lambda: _soft_value_matches_logsumexp(sub, grade)),
         (2, lambda: _soft_value_is_stable(sub, grade)),
         (3, lambda: _boltzmann_policy_matches_softmax(sub, grade)),
@@ -138,7 +137,7 @@ def test_soft_value_and_boltzmann_policy(sub, grade):
 @graded(points=5, visibility="visible")
 def test_soft_value_iteration(sub, grade):
     """soft_value_iteration: closed form on one state; the soft Bellman fixed point on random MDPs"""
-    run_sections(grade, [
+    grade.sections([
         (2, lambda: _soft_vi_one_state_closed_form(sub, grade)),
         (3, lambda: _soft_vi_is_the_soft_bellman_fixed_point(sub, grade)),
     ])
@@ -147,7 +146,7 @@ def test_soft_value_iteration(sub, grade):
 @graded(points=4, visibility="hidden")
 def test_soft_vi_limits_and_gridworld(sub, grade):
     """soft_value_iteration: alpha -> 0 is hard VI, large alpha a uniform policy; the course gridworld"""
-    run_sections(grade, [
+    grade.sections([
         (2, lambda: _soft_vi_limits_of_alpha(sub, grade)),
         (2, lambda: _soft_vi_gridworld(sub, grade)),
     ])

@@ -4,7 +4,6 @@ import numpy as np
 from scipy.special import logsumexp
 
 from autograder.api import graded
-from autograder.hw2_soft_q.references import run_sections
 
 
 def _kernel(x: np.ndarray, y: np.ndarray, h: float) -> np.ndarray:
@@ -120,7 +119,7 @@ def _stein_sampler_loss(sub, grade):
 @graded(points=10, visibility="visible")
 def test_svgd_math(sub, grade):
     """amortized SVGD: importance-sampled soft value, median bandwidth, RBF kernel gradient, Stein direction"""
-    run_sections(grade, [
+    grade.sections([
         (2, lambda: _soft_value_importance_sampled(sub, grade)),
         (2, lambda: _median_bandwidth(sub, grade)),
         (3, lambda: _rbf_kernel_and_gradient(sub, grade)),

@@ -2,4 +2,4 @@
 
 from autograder.sandbox import SandboxConfig
 
-SANDBOX = SandboxConfig(preimport=("numpy", "gymnasium"), timeout_s=60, memory_mb=2048)
+SANDBOX = SandboxConfig(preimport=("numpy", "gymnasium"), timeout_s=20, memory_mb=2048)

@@ -13,7 +13,7 @@ def _curve(out, grade, episodes):
     return grade.array(out["curve"], shape=(episodes,), name="mean steps per episode")
 
 
-@graded(points=3, visibility="visible", timeout=300)
+@graded(points=3, visibility="visible", timeout=60)
 def test_option_critic_learns(sub, grade):
     """option-critic: 50 runs x 150 episodes reach the east hallway in few steps, and terminations move
 
@@ -31,7 +31,7 @@ def test_option_critic_learns(sub, grade):
                "the terminations barely moved from 0.5 (or all collapsed): check termination_gradient")
 
 
-@graded(points=2, visibility="visible", timeout=300)
+@graded(points=2, visibility="visible", timeout=60)
 def test_actor_critic_learns(sub, grade):
     """AC-PG: 50 runs x 150 episodes learn to reach the goal
 
@@ -44,7 +44,7 @@ def test_actor_critic_learns(sub, grade):
                 "it reuses critic_target (beta = 0) and intra_option_gradient")
 
 
-@graded(points=2, visibility="visible", timeout=300)
+@graded(points=2, visibility="visible", timeout=60)
 def test_sarsa_learns(sub, grade):
     """SARSA(0): 50 runs x 150 episodes learn to reach the goal
 
@@ -57,7 +57,7 @@ def test_sarsa_learns(sub, grade):
                 "check sarsa_target and boltzmann")
 
 
-@graded(points=3, visibility="hidden", timeout=300)
+@graded(points=3, visibility="hidden", timeout=60)
 def test_option_critic_recovers(sub, grade):
     """option-critic: after the goal moves (episode 150), 50 runs recover within 50 episodes
 

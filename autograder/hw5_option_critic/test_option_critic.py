@@ -183,7 +183,7 @@ def _replay(tr, h):
     return q_u, special.softmax(theta / temp, axis=-1), 1.0 / (1.0 + np.exp(-vartheta))
 
 
-@graded(points=3, visibility="hidden", timeout=120)
+@graded(points=3, visibility="hidden", timeout=30)
 def test_option_critic_loop_matches_algorithm_1(sub, grade):
     """option-critic train(): the vectorized loop equals Algorithm 1 replayed run by run on its own transitions"""
     out = sub.probe("option_critic_trace", seed=5, runs=8, episodes=40, max_steps=50, switch_episode=None,

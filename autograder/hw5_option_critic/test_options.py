@@ -157,7 +157,7 @@ def _augmented_values(P, options, gamma, goal, sweeps=4000):
     return V
 
 
-@graded(points=3, visibility="visible", timeout=180)
+@graded(points=3, visibility="visible", timeout=30)
 def test_four_rooms_planning(sub, grade):
     """planning: hallway options and primitive actions reach the right values; options need fewer sweeps"""
     P = _kernel(1.0 / 3.0)
