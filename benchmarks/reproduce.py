@@ -87,6 +87,21 @@ ROWS: list[Row] = [
         "SAC + HER learns sparse-reward goal reaching in a few thousand steps",
         lambda m: f"success {m['success_rate']:.2f} at the end; 0.9 first at {m['steps_to_success_0.9']} steps",
         "success.png"),
+    Row("hw7_divrs", "shadowgrid", ("--seed", "0", "--learner", "sampled"),
+        ("--seeds", "1", "--feature-steps", "51200", "--skill-steps", "20000"),
+        "Smith et al. 2022, Learning Skills Diverse in Value-Relevant Features", "Theorem 3.1, App. D / Fig. 8",
+        "skills on value-relevant features carry more information about value than DIAYN's on raw "
+        "observations, and fewer of them stay at the start playing with the shadows",
+        lambda m: f"I(Z; V) {m['mi_value']['divrs']:.2f} vs {m['mi_value']['diayn']:.2f} nats (DIVRS ahead on "
+                  f"{m['divrs_beats_diayn']['mi_value']} of {m['divrs_beats_diayn']['seeds']} seeds); skills "
+                  f"staying put {m['skills_stay_put']['divrs']:.1f} vs {m['skills_stay_put']['diayn']:.1f} of 8",
+        "occupancy.png"),
+    Row("hw7_divrs", "fwd_rev", ("--seed", "0"), ("--seeds", "1", "--total-steps", "3000"),
+        "Smith et al. 2022", "App. C, Fig. 7 (point mass, random starts)",
+        "forward-MI skills reach one place from any start; reverse-MI skills split the plane into regions",
+        lambda m: f"final spread per skill {m['final_spread']['forward']:.3f} (forward) vs "
+                  f"{m['final_spread']['reverse']:.3f} (reverse); split skills {m['split_skills']['forward']:.1f} "
+                  f"vs {m['split_skills']['reverse']:.1f} of 8", "traces.png"),
 ]
 
 

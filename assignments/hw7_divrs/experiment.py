@@ -6,6 +6,10 @@
   observations, over ``--seeds`` seeds, with the skills learned exactly (``--learner exact``) or
   from sampled transitions (``--learner sampled``). Writes Fig. 8-style occupancy plots and the
   exact information measures of Theorem 3.1.
+- ``fwd_rev``: forward- vs reverse-MI skills with SAC on PointMass-v0 from random starts (App. C,
+  Figs. 6-7), over ``--seeds`` seeds: how consistently each skill ends in one place.
+- ``ant``: the pipeline on Ant (Sec. 4.1, Table 3a) at the budget of its flags: coverage, value
+  features, distillation, DIVRS skills and the baselines (hw3's DIAYN), zero-shot goal reaching.
 """
 
 from __future__ import annotations
@@ -13,7 +17,7 @@ from __future__ import annotations
 import multiprocessing
 import time
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -30,9 +34,9 @@ from rlcourse.envs.shadow_grid import (
     transition_table,
 )
 from rlcourse.experiment import Experiment, main
-from rlcourse.plotting import plt, savefig
+from rlcourse.plotting import plot_traces, plt, savefig
 
-from . import features, information
+from . import ant, continuous, features, information
 from . import skills as skill_discovery
 
 METHODS = ("divrs", "diayn")
@@ -262,6 +266,176 @@ def run_shadowgrid(config: ShadowGridConfig, out: Path) -> dict:
     return metrics
 
 
+# ---------------------------------------------------------------- forward vs reverse MI on a point mass
+
+
+@dataclass
+class FwdRevConfig(continuous.SkillSACConfig):
+    """Forward- vs reverse-MI skills with SAC on PointMass-v0 from random starts (App. C, Fig. 7), over seeds."""
+
+    objective: str = "both"
+    """which objectives to train: both (the comparison), reverse or forward"""
+    seeds: int = 10
+    """number of seeds (seed, seed + 1, ...); each trains every objective once"""
+    workers: int = 2
+    """processes, one run (seed and objective) each at a time (1: one after another in this process)"""
+    split_radius: float = 0.1
+    """a skill counts as split when its final positions lie farther than this from their mean, on average"""
+
+
+def _fwd_rev_one(config: FwdRevConfig, seed: int, objective: str) -> dict:
+    cfg = replace(config, seed=seed, objective=objective)
+    out = continuous.train(cfg)
+    # the grader-style evaluation: fresh random starts (seeds far from training's), deterministic skills
+    ev = continuous.evaluate(out["agent"], cfg, config.eval_episodes, seed=1_000_000 + seed)
+    spread = np.asarray(ev["final_spread"])
+    row = {"seed": seed, "objective": objective, "final_spread": float(spread.mean()),
+           "final_spread_per_skill": spread.tolist(), "skill_accuracy": ev["skill_accuracy"],
+           "split_skills": int((spread > config.split_radius).sum()),
+           "mean_pairwise_final_distance": ev["mean_pairwise_final_distance"],
+           "train_seconds": out["train_seconds"], "train_cpu_seconds": out["train_cpu_seconds"],
+           "pseudo_reward": out["history"][-1].get("pseudo_reward") if out["history"] else None}  # fmt: skip
+    if seed == config.seed:
+        row["traces"] = ev["traces"]
+    return row
+
+
+def run_fwd_rev(config: FwdRevConfig, out: Path) -> dict:
+    """Both objectives for every seed; per-skill spreads of the final positions, held-out accuracy, Fig. 7."""
+    objectives = continuous.OBJECTIVES if config.objective == "both" else (config.objective,)
+    if any(o not in continuous.OBJECTIVES for o in objectives):
+        raise ValueError(f"objective must be both, reverse or forward, got {config.objective!r}")
+    jobs = [(config.seed + i, o) for i in range(config.seeds) for o in objectives]
+    start = time.perf_counter()
+    if config.workers > 1 and len(jobs) > 1:
+        ctx = multiprocessing.get_context("fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn")
+        with ProcessPoolExecutor(max_workers=config.workers, mp_context=ctx) as pool:
+            rows = list(pool.map(_fwd_rev_one, [config] * len(jobs), *zip(*jobs)))
+    else:
+        rows = [_fwd_rev_one(config, s, o) for s, o in jobs]
+    by = {o: [r for r in rows if r["objective"] == o] for o in objectives}
+    keys = ("final_spread", "skill_accuracy", "split_skills", "mean_pairwise_final_distance")
+    metrics: dict = {key: {o: float(np.mean([r[key] for r in by[o]])) for o in objectives} for key in keys}
+    metrics["range"] = {key: {o: [float(np.min([r[key] for r in by[o]])), float(np.max([r[key] for r in by[o]]))]
+                              for o in objectives} for key in keys}  # fmt: skip
+    metrics["per_seed"] = {key: {o: [r[key] for r in by[o]] for o in objectives} for key in keys}
+    metrics["final_spread_per_skill"] = {o: [r["final_spread_per_skill"] for r in by[o]] for o in objectives}
+    metrics["seconds_per_run"] = {o: float(np.mean([r["train_seconds"] for r in by[o]])) for o in objectives}
+    metrics["cpu_seconds_per_run"] = {o: float(np.mean([r["train_cpu_seconds"] for r in by[o]])) for o in objectives}
+    metrics["wall_seconds_all_runs"] = time.perf_counter() - start
+
+    fig, axes = plt.subplots(2, len(objectives), figsize=(4.2 * len(objectives), 8.2), squeeze=False)
+    for col, o in enumerate(objectives):
+        traces = next(r["traces"] for r in by[o] if "traces" in r)
+        shown = [t for tz in traces for t in tz[:3]]
+        labels = [z for z, tz in enumerate(traces) for _ in tz[:3]]
+        plot_traces(axes[0, col], shown, labels, title=f"{o} MI: 3 rollouts per skill")
+        ax = axes[1, col]
+        cmap = plt.get_cmap("tab10" if config.skills <= 10 else "tab20")
+        for z, tz in enumerate(traces):
+            finals = np.array([t[-1, :2] for t in tz])
+            ax.scatter(finals[:, 0], finals[:, 1], s=40, color=cmap(z % cmap.N), alpha=0.6, marker="x")
+        ax.plot([-1, 1, 1, -1, -1], [-1, -1, 1, 1, -1], color="0.3", lw=1)
+        ax.set(xlim=(-1.05, 1.05), ylim=(-1.05, 1.05), aspect="equal")
+        ax.set_title(f"final positions of {config.eval_episodes} random starts per skill\n"
+                     f"spread per skill {metrics['final_spread'][o]:.3f} (mean over {config.seeds} seeds)", fontsize=9)
+    fig.suptitle(f"PointMass-v0 from random starts, K = {config.skills}, {config.total_steps} steps (seed {config.seed})",
+                 fontsize=9)
+    savefig(fig, out, "traces")
+    return metrics
+
+
+# ---------------------------------------------------------------- Ant (Sec. 4.1, Table 3a)
+
+PAPER_TABLE_3A = {"divrs": 0.954, "diayn": 0.360, "diayn_xy": 0.972, "forward_diayn": 0.384, "sac": 0.174}
+"""Table 3a of the paper: zero-shot return on unseen goals (mean over goals and seeds)"""
+
+
+def _value_maps(result: dict, config: ant.AntConfig, out: Path) -> None:
+    """V(s, i) of each source task and the first distilled features over the x-y plane, the rest of the
+    state at the Ant's initial pose (at rest)."""
+    env = ant.make_ant()
+    pose = np.concatenate([env.unwrapped.init_qpos, np.zeros(env.unwrapped.model.nv)]).astype(np.float32)
+    lim = config.coverage_xy
+    xs = np.linspace(-lim, lim, 61)
+    grid = np.stack(np.meshgrid(xs, xs), -1).reshape(-1, 2)
+    states = np.repeat(pose[None], len(grid), 0)
+    states[:, :2] = grid
+    feats = result["features"]
+    with torch.no_grad():
+        x = feats["standardise"](torch.as_tensor(states))
+        values = [feats["value_net"](x, torch.full((len(x),), i, dtype=torch.long)).numpy()
+                  for i in range(len(ant.goal_points(config)))]  # fmt: skip
+        psi_bar = feats["encoder"](torch.as_tensor(states)).numpy()
+    panels = [(v, f"task {i}: V(s, {i})") for i, v in enumerate(values)]
+    panels += [(psi_bar[:, j], f"psi_bar[{j}]") for j in range(min(2, psi_bar.shape[1]))]
+    fig, axes = plt.subplots(1, len(panels) + 1, figsize=(3.3 * (len(panels) + 1), 3.2))
+    for ax, (v, title) in zip(axes, panels):
+        im = ax.imshow(v.reshape(len(xs), len(xs)), origin="lower", extent=(-lim, lim, -lim, lim), cmap="viridis")
+        for g in ant.goal_points(config):
+            ax.add_patch(plt.Circle(tuple(g), config.goal_radius, fill=False, color="w", lw=1))
+        ax.set_title(title, fontsize=9)
+        fig.colorbar(im, ax=ax, shrink=0.8)
+    xy = result["coverage_xy"]
+    axes[-1].hist2d(xy[:, 0], xy[:, 1], bins=40, range=[[-lim - 1, lim + 1]] * 2, cmap="Greys")
+    axes[-1].set_title("coverage states (x-y)", fontsize=9)
+    axes[-1].set_aspect("equal")
+    fig.suptitle("phase 1 on Ant: values of the random policy and the distilled features at the resting pose",
+                 fontsize=9)
+    savefig(fig, out, "values")
+
+
+def run_ant(config: ant.AntConfig, out: Path) -> dict:
+    """The Ant pipeline once; Table 3a's zero-shot returns, Fig. 1-style traces, Fig. 2-style saliency."""
+    result = ant.train(config)
+    res = result["results"]
+    metrics: dict = {
+        "zero_shot_return": {m: r["zero_shot_return"] for m, r in res.items()},
+        "paper_zero_shot_return": {m: PAPER_TABLE_3A[m] for m in res},
+        "any_skill_reaches": {m: r["any_skill_reaches"] for m, r in res.items() if "any_skill_reaches" in r},
+        "mean_final_distance_from_origin": {m: r["mean_final_distance_from_origin"] for m, r in res.items()
+                                            if "traces" in r},  # fmt: skip
+        "saliency": {m: r["saliency"] for m, r in res.items() if "saliency" in r},
+        "pseudo_reward": {m: r.get("pseudo_reward") for m, r in res.items() if "traces" in r},
+        "per_goal": {m: r["per_goal"] for m, r in res.items()},
+        "test_goals": ant.test_goals(config),
+        "seconds": result["seconds"],
+        "seconds_per_1k_skill_steps": {m: 1000 * r["train_seconds"] / config.skill_steps for m, r in res.items()
+                                       if "traces" in r},  # fmt: skip
+        "cpu_seconds_per_1k_skill_steps": {m: 1000 * r["train_cpu_seconds"] / config.skill_steps
+                                           for m, r in res.items() if "train_cpu_seconds" in r},  # fmt: skip
+        "feature_history": result["features"]["history"],
+    }
+    _value_maps(result, config, out)
+    skill_methods = [m for m in res if "traces" in res[m]]
+    if skill_methods:
+        goals = ant.test_goals(config)
+        fig, axes = plt.subplots(1, len(skill_methods), figsize=(3.6 * len(skill_methods), 3.8), squeeze=False)
+        for ax, m in zip(axes[0], skill_methods):
+            traces = res[m]["traces"]
+            plot_traces(ax, [t for tz in traces for t in tz], [z for z, tz in enumerate(traces) for _ in tz],
+                        size=None)  # fmt: skip
+            ax.add_patch(plt.Rectangle((-1, -1), 2, 2, fill=False, color="0.6", lw=1))  # 2 m x 2 m, for scale
+            for g, ok in zip(goals, res[m]["per_goal"]):
+                ax.add_patch(plt.Circle(tuple(g), config.goal_radius, fill=False, color="g" if ok > 0 else "r", lw=0.8))
+            ax.set(xlim=(-3.2, 3.2), ylim=(-3.2, 3.2))
+            ax.set_title(f"{ant.LABELS[m]}\nzero-shot {res[m]['zero_shot_return']:.2f}", fontsize=9)
+        fig.suptitle(f"{config.skills} skills from the origin after {config.skill_steps} steps (grey: 2 m x 2 m; "
+                     "circles: test goals, green if reached)", fontsize=9)
+        savefig(fig, out, "traces")
+    fig, ax = plt.subplots(figsize=(1.3 * len(res) + 2, 3.2))
+    names = list(res)
+    ax.bar(range(len(names)), [res[m]["zero_shot_return"] for m in names], color="C0", alpha=0.7, label="ours")
+    ax.scatter(range(len(names)), [PAPER_TABLE_3A[m] for m in names], color="k", marker="_", s=300,
+               label="paper (Table 3a)")  # fmt: skip
+    ax.set_xticks(range(len(names)), [ant.LABELS[m].split(" (")[0] for m in names], rotation=20, fontsize=8)
+    ax.set(ylim=(0, 1.05), ylabel="zero-shot return")
+    ax.legend(fontsize=8)
+    ax.set_title(f"{config.eval_goals} test goals, {config.skill_steps} skill steps per method", fontsize=9)
+    savefig(fig, out, "zero_shot")
+    return metrics
+
+
 EXPERIMENTS = [
     Experiment(
         "features",
@@ -276,6 +450,19 @@ EXPERIMENTS = [
         run_shadowgrid,
         "DIVRS vs DIAYN on the shadow grid over seeds (--learner exact|sampled): Theorem 3.1 measured, Fig. 8",
         lecture_args=("--learner", "sampled"),
+    ),
+    Experiment(
+        "fwd_rev",
+        FwdRevConfig,
+        run_fwd_rev,
+        "forward vs reverse MI skills with SAC on PointMass-v0 from random starts (App. C, Fig. 7), over seeds",
+        lecture_args=("--seeds", "1"),
+    ),
+    Experiment(
+        "ant",
+        ant.AntConfig,
+        run_ant,
+        "DIVRS on Ant vs DIAYN, DIAYN + x-y prior, forward-MI DIAYN and SAC: zero-shot goal reaching (Table 3a)",
     ),
 ]
 

@@ -10,7 +10,8 @@ skills for the returned discriminators, their occupancies and mutual information
 import numpy as np
 from scipy.special import logsumexp
 
-from autograder.api import Fail, StudentError, graded
+from autograder.api import Fail, Grade, StudentError, graded
+from autograder.learning import LearningCheck
 
 from . import references as ref
 
@@ -62,9 +63,27 @@ def skills_mi_position(out: dict, method: str, grade) -> float:
     return ref.mi_with_position(ref.visitation(nxt, policy, start))
 
 
-def _probe(sub, grade, name, **kwargs):
+def shadow_share(out: dict, grade) -> float:
+    """The shadows' share of the variance of the returned psi_bar over all states of the grid."""
+    return ref.shadow_share(_forward(grade, out["distilled"], "encoder", ref.features(), "encoder"))
+
+
+def pipeline_metrics(grade: Grade, out: dict) -> dict[str, float]:
+    """Every number the pipeline check grades, from the returned weights alone (what
+    ``python -m benchmarks.thresholds hw7_divrs`` measures over seeds)."""
+    r2 = value_r2(out, grade)
+    divrs, diayn = skills_mi_position(out, "divrs", grade), skills_mi_position(out, "diayn", grade)
+    return {"value_r2_min": min(r2), "shadow_share": shadow_share(out, grade), "mi_position_divrs": divrs,
+            "mi_position_diayn": diayn, "mi_position_margin": divrs - diayn}  # fmt: skip
+
+
+CHECKS = {"pipeline": LearningCheck("learn_pipeline", {}, 2024, pipeline_metrics)}
+"""the pipeline at the grading budget (the probe's defaults: K = 4 skills, 15 rounds of the exact learner)"""
+
+
+def _probe(sub, grade, check: LearningCheck):
     try:
-        return sub.probe(name, **kwargs)
+        return sub.probe(check.probe, seed=check.seed, **check.kwargs)
     except StudentError as err:
         grade.fail(f"training raised: {err}")
 
@@ -87,7 +106,7 @@ def test_divrs_pipeline(sub, grade):
     0.0069, 1.243 vs 0.630. Thresholds: R^2 >= 0.8, share <= 0.05, difference >= 0.15 with DIVRS
     >= 0.9. 4.7-7.5 s of one core in the child (idle machine), 0.5 s here.
     """
-    out = _probe(sub, grade, "learn_pipeline", seed=2024)
+    out = _probe(sub, grade, CHECKS["pipeline"])
 
     def values():
         r2 = value_r2(out, grade)
@@ -97,7 +116,7 @@ def test_divrs_pipeline(sub, grade):
                    "factored_value and the semi-gradient loss")
 
     def shadows():
-        share = ref.shadow_share(_forward(grade, out["distilled"], "encoder", ref.features(), "encoder"))
+        share = shadow_share(out, grade)
         grade.part(2, share <= SHARE_MAX,
                    f"the shadows explain {share:.4f} of psi_bar's variance (want <= {SHARE_MAX}; raw observations: "
                    "0.53): check distillation_loss (psi detached, the L1 term) and that the values learned")

@@ -18,6 +18,7 @@ ENVIRONMENTS: dict[str, tuple[str, int | None, dict]] = {
     "rlcourse/BitFlip-v0": ("rlcourse.envs.bitflip:BitFlipEnv", None, {}),
     "rlcourse/GoalReacher-v0": ("rlcourse.envs.goal_reacher:GoalReacherEnv", 50, {}),
     "rlcourse/ShadowGrid-v0": ("rlcourse.envs.shadow_grid:ShadowGridEnv", 100, {}),
+    "rlcourse/Ant-v0": ("rlcourse.envs.ant:AntEnv", 1000, {}),
 }
 
 for _id, (_entry, _steps, _kwargs) in ENVIRONMENTS.items():
