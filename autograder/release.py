@@ -440,8 +440,10 @@ def lecture_of(name: str, hws: list[str]) -> str | None:
 
 
 def _title(readme: str, hw: str) -> str:
+    """The handout's title without its "hw1 —" or "Homework 5:" prefix."""
     first = next((ln for ln in readme.splitlines() if ln.startswith("# ")), f"# {hw}")
-    return first[2:].split("—", 1)[-1].strip()
+    title = re.sub(r"^(hw\d+|homework\s+\d+)\s*[—:-]\s*", "", first[2:].strip(), flags=re.I) or hw
+    return title[:1].upper() + title[1:]
 
 
 def _write(path: Path, data: str | bytes, mode: int = 0o644) -> None:
