@@ -339,8 +339,8 @@ def run_fwd_rev(config: FwdRevConfig, out: Path) -> dict:
         ax.set(xlim=(-1.05, 1.05), ylim=(-1.05, 1.05), aspect="equal")
         ax.set_title(f"final positions of {config.eval_episodes} random starts per skill\n"
                      f"spread per skill {metrics['final_spread'][o]:.3f} (mean over {config.seeds} seeds)", fontsize=9)
-    fig.suptitle(f"PointMass-v0 from random starts, K = {config.skills}, {config.total_steps} steps (seed {config.seed})",
-                 fontsize=9)
+    fig.suptitle(f"PointMass-v0 from random starts, K = {config.skills}, {config.total_steps} steps "
+                 f"(seed {config.seed})", fontsize=9)
     savefig(fig, out, "traces")
     return metrics
 

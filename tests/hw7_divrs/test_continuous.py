@@ -149,7 +149,8 @@ def test_zero_shot_chooses_the_first_skill_to_arrive_and_scores_its_other_episod
     assert out["per_goal"] == [1.0, 1.0, 0.0]
     assert np.isclose(out["zero_shot_return"], 2 / 3) and np.isclose(out["any_skill_reaches"], 2 / 3)
     reached, first = ant.hits([line([4.0, 0.0])], goals, 0.9)
-    assert reached.tolist() == [[True, False, False]] and first[0, 0] == 6  # 0.4 m per step: within 0.9 m of x = 3 at 2.4 m
+    # 0.4 m per step: within 0.9 m of x = 3 at 2.4 m
+    assert reached.tolist() == [[True, False, False]] and first[0, 0] == 6
 
 
 def test_task_rewards_are_one_within_the_radius():
