@@ -456,7 +456,7 @@ EXPERIMENTS = [
         FwdRevConfig,
         run_fwd_rev,
         "forward vs reverse MI skills with SAC on PointMass-v0 from random starts (App. C, Fig. 7), over seeds",
-        lecture_args=("--seeds", "1"),
+        lecture_args=("--seeds", "3"),
     ),
     Experiment(
         "ant",
