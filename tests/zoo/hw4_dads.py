@@ -1,0 +1,163 @@
+"""Buggy variants of hw4_dads and the graded tests that catch them."""
+
+from tests.zoo import Mutant
+
+MUTANTS = [
+    # ---- the reward
+    Mutant(
+        "reward_sign",
+        "dads.py",
+        old="    return math.log(num_alt + 1) - torch.log(1.0 + ratio.exp().sum(0))",
+        new="    return torch.log(1.0 + ratio.exp().sum(0)) - math.log(num_alt + 1)",
+        catches=[
+            "test_dads_reward_brute_force",
+            "test_dads_reward_limits_and_clip",
+            "test_dads_update_reward_to_agent",
+        ],
+        why="rewards transitions that other skills explain better: skills become unpredictable",
+    ),
+    Mutant(
+        "reward_eq6_without_plus_one",
+        "dads.py",
+        old="    return math.log(num_alt + 1) - torch.log(1.0 + ratio.exp().sum(0))",
+        new="    return math.log(num_alt) - torch.log(ratio.exp().sum(0))",
+        catches=[
+            "test_dads_reward_brute_force",
+            "test_dads_reward_limits_and_clip",
+            "test_compute_dads_reward_discrete_is_exact_marginal",
+        ],
+        why="the paper's Eq. 6 without the own skill: not the official reward, unbounded above by log L",
+    ),
+    Mutant(
+        "reward_missing_plus_one",
+        "dads.py",
+        old="torch.log(1.0 + ratio.exp().sum(0))",
+        new="torch.log(ratio.exp().sum(0))",
+        catches=["test_dads_reward_brute_force", "test_dads_reward_limits_and_clip"],
+        why="log(L + 1) kept but the own skill's exp(0) = 1 dropped",
+    ),
+    Mutant(
+        "reward_missing_clip",
+        "dads.py",
+        old="    ratio = (log_q_alt - log_q.unsqueeze(0)).clamp(-50.0, 50.0)",
+        new="    ratio = log_q_alt - log_q.unsqueeze(0)",
+        catches=["test_dads_reward_limits_and_clip"],
+        why="exp() overflows in float32 once another skill explains a transition e^89 times better",
+    ),
+    Mutant(
+        "own_skill_counted_twice",
+        "dads.py",
+        old="        shifts = np.arange(1, dim)",
+        new="        shifts = np.arange(dim)",
+        catches=[
+            "test_alternative_skills_discrete_are_the_others",
+            "test_compute_dads_reward_discrete_is_exact_marginal",
+        ],
+        why="the own skill is one of the alternatives too: the marginal counts it twice",
+    ),
+    Mutant(
+        "same_alternatives_for_every_transition",
+        "dads.py",
+        old="    return sample_skills(rng, num_samples * batch, dim, discrete=False).reshape(num_samples, batch, dim)",
+        new="    return np.repeat(sample_skills(rng, num_samples, dim, discrete=False)[:, None], batch, axis=1)",
+        catches=[
+            "test_alternative_skills_continuous_are_prior_draws",
+            "test_compute_dads_reward_continuous_uses_prior_draws",
+        ],
+        why="one set of L prior skills shared by the whole batch: correlated estimates of the marginal",
+    ),
+    # ---- the model
+    Mutant(
+        "mixture_softmax_then_log",
+        "dads.py",
+        old="    return torch.logsumexp(log_w - 0.5 * sq, dim=-1) - 0.5 * d * LOG_2PI",
+        new="    return torch.log((log_w.exp() * torch.exp(-0.5 * sq)).sum(-1)) - 0.5 * d * LOG_2PI",
+        catches=["test_mixture_log_prob_extreme_inputs"],
+        why="exact for moderate inputs, -inf once every component is 40 standard deviations away",
+    ),
+    Mutant(
+        "target_is_next_state",
+        "dads.py",
+        old="    return state[:, keep], z, next_state[:, dims] - state[:, dims]",
+        new="    return state[:, keep], z, next_state[:, dims]",
+        catches=["test_dynamics_io", "test_dads_update_model_step"],
+        why="the model predicts s' instead of Delta = s' - s",
+    ),
+    Mutant(
+        "coordinates_left_in_model_input",
+        "dads.py",
+        old="    keep = [i for i in dims if i not in coords]",
+        new="    keep = dims",
+        catches=["test_dynamics_io", "test_dads_update_model_step", "test_dads_update_xy_prior"],
+        why="the x-y position reaches the model: a skill may mean different displacements in different places",
+    ),
+    Mutant(
+        "importance_weights_unclipped",
+        "dads.py",
+        old="torch.exp(log_prob_new - log_prob_old).clamp(1.0 / clip_eps, clip_eps)",
+        new="torch.exp(log_prob_new - log_prob_old)",
+        catches=["test_importance_weight", "test_dads_update_off_policy_weights"],
+    ),
+    Mutant(
+        "stale_reward_to_agent",
+        "dads.py",
+        old='    info = dict(agent.update({**batch, "reward": reward}))',
+        new="    info = dict(agent.update(batch))",
+        catches=["test_dads_update_reward_to_agent"],
+        why="SAC learns from the reward stored at collection time, scored by an old model",
+    ),
+    # ---- planning
+    Mutant(
+        "mppi_minimising",
+        "planning.py",
+        old="    w = np.exp(gamma * (returns - returns.max()))",
+        new="    w = np.exp(-gamma * (returns - returns.min()))",
+        catches=["test_mppi_weights_and_mean", "test_plan_skills_finds_the_grid_optimum"],
+        why="the weights favour the worst candidates",
+    ),
+    Mutant(
+        "mppi_no_max_shift",
+        "planning.py",
+        old="    w = np.exp(gamma * (returns - returns.max()))",
+        new="    w = np.exp(gamma * returns)",
+        catches=["test_mppi_weights_and_mean", "test_plan_skills_finds_the_grid_optimum"],
+        why="exp(gamma R) overflows or underflows to 0/0 once returns are large",
+    ),
+    Mutant(
+        "smoothing_with_raw_previous",
+        "planning.py",
+        old="        out[:, t] = beta * out[:, t - 1] + (1.0 - beta) * out[:, t]",
+        new="        out[:, t] = beta * sequences[:, t - 1] + (1.0 - beta) * out[:, t]",
+        catches=["test_smooth_sequences"],
+    ),
+    Mutant(
+        "executes_last_primitive",
+        "planning.py",
+        old="        z = mean[0].copy()",
+        new="        z = mean[-1].copy()",
+        catches=["test_mpc_episode"],
+    ),
+    Mutant(
+        "plan_not_shifted",
+        "planning.py",
+        old="        mean = shift_plan(mean, rng)\n",
+        new="",
+        catches=["test_mpc_episode"],
+        why="every decision re-plans from the plan whose first primitive was just executed",
+    ),
+    Mutant(
+        "chooser_one_step",
+        "planning.py",
+        old="    return int(np.argmax(rollout_returns(predict, start, plans, horizon, reward_fn)))",
+        new="    return int(np.argmax(rollout_returns(predict, start, plans, 1, reward_fn)))",
+        catches=["test_choose_discrete_skill", "test_choose_discrete_skill_hidden"],
+        why="scores each skill by one model step instead of the whole primitive",
+    ),
+    Mutant(
+        "distance_normalised_by_final",
+        "planning.py",
+        old="    return float(dist[1:].mean() / dist[0])",
+        new="    return float(dist[1:].mean() / dist[-1])",
+        catches=["test_normalized_distance"],
+    ),
+]
