@@ -4,7 +4,7 @@ planner on known dynamics against a grid search, the MPC loop, the discrete choo
 import numpy as np
 from scipy import stats
 
-from autograder.api import graded
+from autograder.api import StudentError, graded
 from autograder.hw4_dads import references as ref
 from autograder.hw4_dads.helpers import probe_as
 
@@ -117,7 +117,13 @@ def test_plan_skills_finds_the_grid_optimum(sub, grade):
             kw = {**kwargs, "primitive_horizon": horizon}
             start = np.zeros(2)
             init = np.random.default_rng(seed).normal(size=(1, 2))
-            out = probe_as(sub, "planning.plan_skills", "plan_case", "linear", start, init, goal, seed, kw)
+            try:
+                out = probe_as(sub, "planning.plan_skills", "plan_case", "linear", start, init, goal, seed, kw)
+            except StudentError as err:
+                hint = ""
+                if "finite" in str(err) or "NaN" in str(err):
+                    hint = " (NaN in the plan: did exp(gamma R) of the weights overflow or underflow? subtract max R)"
+                grade.fail(f"{err}{hint}")
             mean = grade.array(out["mean"], shape=(1, 2), name="plan_skills")
             best_z, best = ref.grid_optimum(goal, horizon)
             got = ref.rollout_returns("linear", start, mean[None], horizon, goal)[0]

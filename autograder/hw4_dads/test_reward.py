@@ -52,9 +52,9 @@ def test_dads_reward_limits_and_clip(sub, grade):
     L, b = 9, 4
     log_q = np.array([-3.0, 0.0, 2.5, -40.0])
 
-    def call(log_q_alt, dtype="float64"):
+    def call(log_q_alt, dtype="float64", finite=True):
         out = call_torch(sub, "dads.dads_reward", log_q, log_q_alt, dtype=dtype)
-        return grade.array(out["value"], shape=(b,), name="dads_reward")
+        return grade.array(out["value"], shape=(b,), name="dads_reward", finite=finite)
 
     def equal():
         got = call(np.repeat(log_q[None], L, 0))
@@ -80,10 +80,12 @@ def test_dads_reward_limits_and_clip(sub, grade):
         alt = np.repeat(log_q[None], L, 0)
         alt[0] += 200.0  # one alternative explains the transition e^200 times better
         expected = math.log(L + 1) - np.log(1 + math.exp(50.0) + (L - 1))
-        got64 = call(alt)
-        got32 = call(alt, "float32")
-        unclipped = math.log(L + 1) - (200.0 + np.log1p((L) * math.exp(-200.0)))
-        hint = " (the log-ratios are not clipped to [-50, 50] before exp())" if np.allclose(got64, unclipped) else ""
+        got64 = call(alt, finite=False)
+        got32 = call(alt, "float32", finite=False)
+        unclipped = math.log(L + 1) - (200.0 + np.log1p(L * math.exp(-200.0)))
+        hint = ""
+        if np.allclose(got64, unclipped) or not np.all(np.isfinite(got32)):
+            hint = " (the log-ratios are not clipped to [-50, 50] before exp(), which overflows in float32)"
         grade.part(
             1,
             np.allclose(got64, expected, atol=1e-6) and np.allclose(got32, expected, rtol=1e-5),

@@ -96,14 +96,13 @@ def test_dads_update_model_step(sub, grade):
     )
     info = out["info"]
     lq = ref.probe_log_prob(out["before"], sp, io["s"], io["z"], io["delta"])
-    ok = {"dynamics_loss", "log_q", "dads_reward", "critic_loss"} <= set(info) and np.isclose(
-        info.get("dynamics_loss", np.nan), -lq.mean(), atol=1e-4
-    )
+    missing = {"dynamics_loss", "log_q", "dads_reward", "critic_loss"} - set(info)
+    loss = info.get("dynamics_loss", np.nan)
     grade.part(
         1,
-        ok,
-        "dads_update should return agent.update's dict plus dynamics_loss (the loss before the step), log_q and "
-        f"dads_reward; got keys {sorted(info)}",
+        not missing and np.isclose(loss, -lq.mean(), atol=1e-4),
+        f"dads_update should return agent.update's dict plus dynamics_loss, log_q and dads_reward (missing: "
+        f"{sorted(missing)}); dynamics_loss = {loss:.4f} should be the loss before the step, {-lq.mean():.4f}",
     )
 
 
