@@ -7,6 +7,7 @@ SANDBOX = SandboxConfig(
         "numpy",
         "torch",
         "torch.distributions",
+        "torch._dynamo",  # the first optimizer in a process imports it: seconds, so once in the fork server
         "rlcourse",
         "rlcourse.nets",
         "rlcourse.normalization",
