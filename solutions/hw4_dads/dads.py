@@ -44,6 +44,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 import torch
@@ -87,6 +88,18 @@ class DADSConfig:
 
 # ---------------------------------------------------------------------------------------------
 # networks (given)
+
+
+class SkillAgent(Protocol):
+    """What ``dads_update`` needs of the skill policy's learner (``rlcourse.agents.sac.SACAgent``)."""
+
+    def update(self, batch: dict) -> dict[str, float]:
+        """One SAC step on a batch of numpy arrays / tensors; returns diagnostics."""
+        ...
+
+    def log_prob(self, obs: np.ndarray, action: np.ndarray) -> torch.Tensor:
+        """log pi(a | s) (B,) of stored actions under the current policy (for ``importance_weight``)."""
+        ...
 
 
 class SkillDynamics(nn.Module):
@@ -371,7 +384,7 @@ def compute_dads_reward(
 
 
 def dads_update(
-    agent,
+    agent: SkillAgent,
     model: SkillDynamics,
     model_opt: torch.optim.Optimizer,
     batch: dict[str, np.ndarray],

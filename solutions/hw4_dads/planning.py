@@ -37,6 +37,12 @@ Predictor = Callable[[np.ndarray, np.ndarray], np.ndarray]
 """``predict(o, z) -> o'`` on batches: o (N, d), z (N, D) -> (N, d)"""
 RewardFn = Callable[[np.ndarray, np.ndarray], np.ndarray]
 """``reward(o, o_next) -> (N,)``: the task reward of a batch of (simulated) steps"""
+Executor = Callable[[np.ndarray], np.ndarray]
+"""``execute(z) -> (H_Z, d)``: run the skill policy with z for H_Z environment steps, o(s) after each"""
+ExecuteFactory = Callable[[np.ndarray, int], tuple[np.ndarray, Executor]]
+"""``factory(goal, seed) -> (start o(s) (d,), execute)``: reset the environment for one episode"""
+Controller = Callable[[np.ndarray, int], np.ndarray]
+"""``control(goal, seed) -> positions (H + 1, 2)``: one goal-reaching episode"""
 
 
 @dataclass
@@ -191,7 +197,7 @@ def shift_plan(mean: np.ndarray, rng: np.random.Generator) -> np.ndarray:
 
 def mpc_episode(
     plan: Callable[[np.ndarray, np.ndarray], np.ndarray],
-    execute: Callable[[np.ndarray], np.ndarray],
+    execute: Executor,
     start: np.ndarray,
     mean: np.ndarray,
     rng: np.random.Generator,
@@ -289,7 +295,9 @@ def sample_goals(
     return np.array(goals).reshape(n, 2)
 
 
-def mppi_controller(predict: Predictor, execute_factory, config: MPCConfig, skill_dim: int):
+def mppi_controller(
+    predict: Predictor, execute_factory: ExecuteFactory, config: MPCConfig, skill_dim: int
+) -> Controller:
     """A controller for ``evaluate_controllers`` that plans continuous skills with MPPI.
 
     ``execute_factory(goal, seed) -> (start (d,), execute)`` resets the environment for one
@@ -320,7 +328,9 @@ def mppi_controller(predict: Predictor, execute_factory, config: MPCConfig, skil
     return control
 
 
-def discrete_controller(predict: Predictor, execute_factory, config: MPCConfig, num_skills: int):
+def discrete_controller(
+    predict: Predictor, execute_factory: ExecuteFactory, config: MPCConfig, num_skills: int
+) -> Controller:
     """A controller that re-chooses the best discrete skill every H_Z steps (``choose_discrete_skill``)."""
 
     def control(goal: np.ndarray, seed: int) -> np.ndarray:
@@ -340,7 +350,7 @@ def discrete_controller(predict: Predictor, execute_factory, config: MPCConfig, 
 
 
 def evaluate_controllers(
-    controllers: dict[str, Callable[[np.ndarray, int], np.ndarray]],
+    controllers: dict[str, Controller],
     goals: np.ndarray,
     seed: int,
     success_radius: float,
