@@ -11,7 +11,7 @@ DQN (Mnih et al., 2015). The agent acts with the Boltzmann policy
 ``pi(a | s) = exp((Q(s, a) - V(s)) / alpha)`` (Eq. 6), which is both the optimal max-entropy policy
 for the current Q and its exploration strategy: no epsilon schedule is needed.
 
-Run it with ``python -m solutions.hw2_soft_q.experiment cartpole``.
+Run it with ``python -m assignments.hw2_soft_q.experiment cartpole``.
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ import torch
 from torch import nn
 
 from rlcourse.buffers import ReplayBuffer
-from rlcourse.logger import progress
+from rlcourse.logger import RunLog, progress
 from rlcourse.nets import as_tensor, mlp, soft_update
 from rlcourse.seeding import seed_env, seed_everything
 
@@ -45,8 +45,8 @@ class SoftDQNConfig:
     gamma: float = 0.99
     """discount factor"""
     lr: float = 1e-3
-    """Adam learning rate (decayed linearly to lr_final over training)"""
-    lr_final: float = 1e-4
+    """Adam learning rate (decayed linearly to final_lr over training)"""
+    final_lr: float = 1e-4
     """learning rate at the last step"""
     batch_size: int = 64
     """transitions per gradient step"""
@@ -64,8 +64,6 @@ class SoftDQNConfig:
     """gradient clipping threshold"""
     eval_episodes: int = 20
     """evaluation episodes of the greedy policy at the end"""
-    show_progress: bool | None = None
-    """progress bar (None: only on a terminal)"""
 
 
 def make_env(config: SoftDQNConfig) -> gym.Env:
@@ -159,7 +157,9 @@ def evaluate(q_net: nn.Module, env_id: str, episodes: int, seed: int) -> np.ndar
 
 
 def train(config: SoftDQNConfig) -> dict:
-    """Train soft DQN; returns episode returns, evaluation returns and the trained ``q_net``."""
+    """Train soft DQN; returns the learning curve (``curve``: ``step``, ``episode_return`` and the
+    training time at the end of every episode), ``losses``, the greedy ``eval_returns`` and their
+    mean, the trained ``q_net`` and the run's timings."""
     rng = seed_everything(config.seed, torch_threads=1)
     env = make_env(config)
     obs, _ = seed_env(env, config.seed)
@@ -169,15 +169,14 @@ def train(config: SoftDQNConfig) -> dict:
     opt = torch.optim.Adam(q_net.parameters(), lr=config.lr)
     n_updates = max(1, (config.total_steps - config.learning_starts) // config.train_every)
     sched = torch.optim.lr_scheduler.LambdaLR(
-        opt, lambda k: 1.0 - min(k, n_updates) / n_updates * (1.0 - config.lr_final / config.lr)
+        opt, lambda k: 1.0 - min(k, n_updates) / n_updates * (1.0 - config.final_lr / config.lr)
     )
     buf = ReplayBuffer(
         config.buffer_size,
         {"obs": (obs_dim,), "action": ((), np.int64), "reward": (), "next_obs": (obs_dim,), "terminated": ()},
     )
-    episode_returns, episode_ends, ep_ret, losses = [], [], 0.0, []
-    bar = progress(config.total_steps, f"soft DQN {config.env_id}", disable=None if config.show_progress is None
-                   else not config.show_progress)
+    log, recent, ep_ret, losses = RunLog(), [], 0.0, []
+    bar = progress(config.total_steps, f"soft DQN {config.env_id}")
     for step in range(config.total_steps):
         if step < config.learning_starts:
             action = int(env.action_space.sample())
@@ -191,8 +190,8 @@ def train(config: SoftDQNConfig) -> dict:
         ep_ret += float(reward)
         obs = next_obs
         if terminated or truncated:
-            episode_returns.append(ep_ret)
-            episode_ends.append(step + 1)
+            log.record(step + 1, episode_return=ep_ret)
+            recent = [*recent[-9:], ep_ret]
             ep_ret = 0.0
             obs, _ = env.reset()
         if step >= config.learning_starts and step % config.train_every == 0:
@@ -206,29 +205,17 @@ def train(config: SoftDQNConfig) -> dict:
             soft_update(target_net, q_net, config.tau)
             losses.append(float(loss.detach()))
         bar.update(1)
-        if episode_returns and step % 1000 == 0:
-            bar.set_postfix(ret=f"{np.mean(episode_returns[-10:]):.0f}")
+        if recent and step % 1000 == 0:
+            bar.set_postfix(ret=f"{np.mean(recent):.0f}")
     bar.close()
     env.close()
-    eval_returns = evaluate(q_net, config.env_id, config.eval_episodes, config.seed + 10_000) \
-        if config.eval_episodes > 0 else np.zeros(0)
+    with log.paused():
+        eval_returns = evaluate(q_net, config.env_id, config.eval_episodes, config.seed + 10_000) \
+            if config.eval_episodes > 0 else np.zeros(0)
     return {
-        "episode_returns": episode_returns,
-        "episode_ends": episode_ends,
+        **log.to_dict(),
         "losses": losses,
         "eval_returns": eval_returns.tolist(),
         "eval_return_mean": float(eval_returns.mean()) if len(eval_returns) else float("nan"),
         "q_net": q_net,
     }
-
-
-def main(argv: list[str] | None = None) -> None:
-    from rlcourse.config import parse_config
-
-    config = parse_config(SoftDQNConfig, argv)
-    out = train(config)
-    print(f"{config.env_id}: greedy eval return {out['eval_return_mean']:.1f} over {config.eval_episodes} episodes")
-
-
-if __name__ == "__main__":
-    main()

@@ -1,4 +1,4 @@
-"""Experiments of hw2_soft_q: ``python -m solutions.hw2_soft_q.experiment NAME [--seed S] [--out DIR]``.
+"""Experiments of hw2_soft_q: ``python -m assignments.hw2_soft_q.experiment NAME [--seed S] [--out DIR]``.
 
 * ``tabular``: soft vs hard value iteration on the gridworld as alpha varies, and tabular soft
   Q-learning converging to the soft value iteration answer.
@@ -116,8 +116,8 @@ def run_tabular(config: TabularExperimentConfig, out: Path) -> dict:
 def run_cartpole(config: SoftDQNConfig, out: Path) -> dict:
     res = train_soft_dqn(config)
     fig, ax = plt.subplots(figsize=(6, 3.6))
-    rets = np.asarray(res["episode_returns"])
-    ends = np.asarray(res["episode_ends"])
+    rets = np.asarray(res["curve"]["episode_return"])
+    ends = np.asarray(res["curve"]["step"])
     ax.plot(ends, rets, ".", ms=2, alpha=0.4, label="training episodes (Boltzmann policy)")
     if len(rets) >= 10:
         k = 10
@@ -177,12 +177,29 @@ def run_multigoal(config: SQLConfig, out: Path) -> dict:
         ax.set_ylabel("$a_y$")
     savefig(fig, out, "q_contours")
     env.close()
+    fig, axes = plt.subplots(1, 3, figsize=(12, 3.2))
+    returns = np.asarray(res["curve"]["episode_return"], dtype=float)
+    axes[0].plot(np.arange(1, len(returns) + 1), returns, lw=0.6, alpha=0.5)
+    if len(returns) >= 20:
+        axes[0].plot(np.arange(20, len(returns) + 1), np.convolve(returns, np.ones(20) / 20, "valid"), lw=1.5)
+    axes[0].set(xlabel="training episode", ylabel="return", title="learning curve")
+    for ax, key, title in ((axes[1], "q_losses", "soft Bellman loss"), (axes[2], "sampler_losses", "sampler loss")):
+        losses = np.asarray(res[key], dtype=float)
+        x = np.arange(config.learning_starts, config.learning_starts + len(losses))
+        ax.plot(x, losses, lw=0.3, alpha=0.4)
+        if len(losses) >= 200:
+            ax.plot(x[199:], np.convolve(losses, np.ones(200) / 200, "valid"), lw=1.5)
+        ax.set(xlabel="environment step", title=title)
+    axes[1].set_yscale("log")
+    fig.suptitle(f"soft Q-learning on MultiGoal, sampler: {config.sampler_loss}")
+    savefig(fig, out, "curves")
     return {
         "goal_fractions": res["goal_fractions"],
         "goals_reached": res["goals_reached"],
         "reached_any": float(sum(res["goal_fractions"])),
-        "train_episodes": len(res["episode_returns"]),
-        "final_train_return": float(np.mean(res["episode_returns"][-50:])),
+        "train_episodes": len(returns),
+        "final_train_return": float(np.mean(returns[-50:])) if len(returns) else float("nan"),
+        "train_seconds": res["train_seconds"],
     }
 
 
@@ -195,4 +212,4 @@ EXPERIMENTS = [
 ]
 
 if __name__ == "__main__":
-    main(EXPERIMENTS, prog="python -m solutions.hw2_soft_q.experiment")
+    main(EXPERIMENTS)

@@ -17,7 +17,7 @@ Haarnoja et al. (2017), "Reinforcement Learning with Deep Energy-Based Policies"
   apart: without it every particle would collapse on one mode.
 * ``κ`` is an RBF kernel whose bandwidth follows the median heuristic (Liu & Wang, 2016).
 
-Run it with ``python -m solutions.hw2_soft_q.experiment multigoal``.
+Run it with ``python -m assignments.hw2_soft_q.experiment multigoal``.
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ from torch import nn
 
 import rlcourse  # noqa: F401  (registers rlcourse/MultiGoal-v0)
 from rlcourse.buffers import ReplayBuffer
-from rlcourse.logger import progress
+from rlcourse.logger import RunLog, progress
 from rlcourse.nets import as_tensor, mlp, soft_update
 from rlcourse.seeding import seed_env, seed_everything
 
@@ -76,10 +76,11 @@ class SQLConfig:
     """sampler particles per state for the SVGD update"""
     kernel_update_ratio: float = 0.5
     """fraction of the kernel particles that are moved; the rest define the empirical distribution"""
-    eval_rollouts: int = 100
+    sampler_loss: str = "svgd"
+    """how the sampler learns: svgd (the Stein direction, the paper's) or max_q (maximise Q(s, f(s, xi))
+    alone: a deterministic-actor ablation, written question 4)"""
+    eval_episodes: int = 100
     """stochastic rollouts of the sampler from the origin at the end"""
-    show_progress: bool | None = None
-    """progress bar (None: only on a terminal)"""
 
 
 def make_env(config: SQLConfig) -> gym.Env:
@@ -247,6 +248,15 @@ def svgd_sampler_step(
     return stein_sampler_loss(updated, direction), actions
 
 
+def max_q_sampler_step(
+    q_net: QNetwork, sampler: Sampler, obs: torch.Tensor, config: SQLConfig
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """The ablation of written question 4: the sampler ascends Q(s, f(s, xi)) alone (no kernel, no
+    repulsion), as a deterministic actor does in DDPG; returns (loss, actions)."""
+    actions = sampler(obs, config.kernel_particles)
+    return -q_net(obs[:, None, :].expand(-1, actions.shape[1], -1), actions).mean(), actions
+
+
 def q_loss(
     q_net: QNetwork, target_net: QNetwork, batch: dict[str, torch.Tensor], config: SQLConfig
 ) -> torch.Tensor:
@@ -283,7 +293,10 @@ def rollouts(
 
 
 def train(config: SQLConfig) -> dict:
-    """Train soft Q-learning with an SVGD sampler; returns curves, goal fractions and the networks."""
+    """Train soft Q-learning with an SVGD sampler; returns the learning curve (``curve``: ``step``,
+    ``episode_return``, ``goal`` per episode), the losses, goal fractions, the networks and timings."""
+    if config.sampler_loss not in ("svgd", "max_q"):
+        raise ValueError(f"sampler_loss must be svgd or max_q, got {config.sampler_loss!r}")
     rng = seed_everything(config.seed, torch_threads=1)
     env = make_env(config)
     obs, _ = seed_env(env, config.seed)
@@ -294,9 +307,8 @@ def train(config: SQLConfig) -> dict:
     q_opt = torch.optim.Adam(q_net.parameters(), lr=config.q_lr, foreach=True)
     s_opt = torch.optim.Adam(sampler.parameters(), lr=config.sampler_lr, foreach=True)
     buf = ReplayBuffer.for_transitions(config.buffer_size, obs_dim, act_dim)
-    episode_returns, episode_goals, ep_ret, q_losses = [], [], 0.0, []
-    bar = progress(config.total_steps, f"SQL {config.env_id}",
-                   disable=None if config.show_progress is None else not config.show_progress)
+    log, ep_ret, q_losses, sampler_losses = RunLog(), 0.0, [], []
+    bar = progress(config.total_steps, f"SQL {config.env_id}")
     for step in range(config.total_steps):
         if step < config.learning_starts:
             action = env.action_space.sample()
@@ -308,8 +320,7 @@ def train(config: SQLConfig) -> dict:
         ep_ret += float(reward)
         obs = next_obs
         if terminated or truncated:
-            episode_returns.append(ep_ret)
-            episode_goals.append(int(info.get("goal", -1)))
+            log.record(step + 1, episode_return=ep_ret, goal=int(info.get("goal", -1)))
             ep_ret = 0.0
             obs, _ = env.reset()
         if step >= config.learning_starts:
@@ -319,34 +330,25 @@ def train(config: SQLConfig) -> dict:
             loss.backward()
             q_opt.step()
             soft_update(target_net, q_net, config.tau)
-            s_loss, _ = svgd_sampler_step(q_net, sampler, batch["obs"], config)
+            step_fn = max_q_sampler_step if config.sampler_loss == "max_q" else svgd_sampler_step
+            s_loss, _ = step_fn(q_net, sampler, batch["obs"], config)
             s_opt.zero_grad()
             s_loss.backward()
             s_opt.step()
             q_losses.append(float(loss.detach()))
+            sampler_losses.append(float(s_loss.detach()))
         bar.update(1)
     bar.close()
     env.close()
-    _, goals = rollouts(sampler, config.env_id, config.eval_rollouts, config.seed + 10_000)
+    with log.paused():
+        _, goals = rollouts(sampler, config.env_id, config.eval_episodes, config.seed + 10_000)
     fractions = [float(np.mean(goals == g)) for g in range(4)]
     return {
-        "episode_returns": episode_returns,
-        "episode_goals": episode_goals,
+        **log.to_dict(),
         "q_losses": q_losses,
+        "sampler_losses": sampler_losses,
         "goal_fractions": fractions,
         "goals_reached": int(sum(f >= 0.1 for f in fractions)),
         "q_net": q_net,
         "sampler": sampler,
     }
-
-
-def main(argv: list[str] | None = None) -> None:
-    from rlcourse.config import parse_config
-
-    config = parse_config(SQLConfig, argv)
-    out = train(config)
-    print(f"{config.env_id}: goal fractions {out['goal_fractions']}, goals reached {out['goals_reached']}")
-
-
-if __name__ == "__main__":
-    main()
