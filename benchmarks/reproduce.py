@@ -70,6 +70,15 @@ ROWS: list[Row] = [
         "a meta-controller over DIAYN skills solves a sparse task that SAC from scratch does not",
         lambda m: f"success {m['meta_final_success']:.2f} (skills) vs {m['sac_final_success']:.2f} (SAC)",
         "hierarchy.png"),
+    Row("hw4_dads", "mpc", ("--seed", "0"),
+        ("--dads-steps", "3000", "--dads-discrete-steps", "2000", "--diayn-steps", "2000", "--num-goals", "5"),
+        "Sharma et al. 2020, Dynamics-Aware Unsupervised Discovery of Skills",
+        "Sec. 5-6 (zero-shot goal reaching by planning in skill space)",
+        "planning with DADS skills and their model reaches new goals; DIAYN's skills with a model fitted "
+        "afterwards plan worse",
+        lambda m: "normalised distance " + ", ".join(
+            f"{k} {m['normalized_distance'][k]:.2f}" for k in ("dads", "diayn", "best_fixed", "random")),
+        "mpc.png"),
     Row("hw5_option_critic", "fourrooms", ("--seed", "1"), ("--runs", "20", "--episodes", "200",
                                                             "--switch-episode", "100"),
         "Bacon, Harb & Precup 2017, The Option-Critic Architecture", "Fig. 2 (four-rooms transfer)",

@@ -28,8 +28,9 @@ learned network; the tests use known dynamics). You implement: ``mppi_weights``,
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -327,17 +328,98 @@ def evaluate_controllers(
     ``controllers[name](goal, seed) -> positions (H + 1, 2)``; goal j of every controller runs
     with seed ``seed + j``, so all of them meet the same goals and environment seeds. Returns
     ``normalized_distance``, ``final_distance`` and ``success_rate``, each ``{name: mean over goals}``,
-    and ``per_goal``: ``{name: {"normalized_distance": [...], "final_distance": [...]}}``.
+    ``per_goal``: ``{name: {"normalized_distance": [...], "final_distance": [...]}}``, and ``paths``:
+    ``{name: [positions (H + 1, 2) per goal]}``.
     """
-    table: dict[str, dict] = {"normalized_distance": {}, "final_distance": {}, "success_rate": {}, "per_goal": {}}
+    table: dict[str, dict] = {"normalized_distance": {}, "final_distance": {}, "success_rate": {}, "per_goal": {},
+                              "paths": {}}  # fmt: skip
     for name, control in controllers.items():
-        nd, fd = [], []
+        nd, fd, paths = [], [], []
         for j, goal in enumerate(np.asarray(goals, dtype=np.float64)):
             positions = np.asarray(control(goal, seed + j), dtype=np.float64)
+            paths.append(positions)
             nd.append(normalized_distance(positions, goal))
             fd.append(float(np.linalg.norm(positions[-1] - goal)))
         table["normalized_distance"][name] = float(np.mean(nd))
         table["final_distance"][name] = float(np.mean(fd))
         table["success_rate"][name] = float(np.mean(np.array(fd) <= success_radius))
         table["per_goal"][name] = {"normalized_distance": nd, "final_distance": fd}
+        table["paths"][name] = paths
     return table
+
+
+class SkillPolicy(Protocol):
+    """A skill-conditioned policy on full observations (state, v(z)): ``dads.PolicyView``, numpy in and out."""
+
+    def act(self, obs: np.ndarray, deterministic: bool = False) -> np.ndarray: ...
+
+
+def env_executor(
+    policy: SkillPolicy, make_env: Callable[[], Any], obs_dims: Sequence[int], primitive_horizon: int,
+    deterministic: bool = True,
+) -> ExecuteFactory:
+    """The real environment as the planner's executor: ``factory(goal, seed) -> (o(s_0), execute)``.
+
+    ``make_env()`` builds a skill-conditioned environment (a ``rlcourse.skills.SkillWrapper``);
+    each episode starts from ``reset(seed=seed)``. ``execute(z)`` switches the skill to ``z``
+    (continuous: clipped to [-1, 1]^D; discrete: a one-hot or an index), runs the policy for
+    ``primitive_horizon`` steps (its mean action by default, as a planner executes a skill) and
+    returns o(s) after each step. The goal is not shown to the policy: skills know no task.
+    """
+    dims = [int(i) for i in obs_dims]
+
+    def factory(goal: np.ndarray, seed: int) -> tuple[np.ndarray, Executor]:
+        env = make_env()
+        d = env.skill_dim
+        obs, _ = env.reset(seed=int(seed))
+        current = {"obs": np.asarray(obs, dtype=np.float32)}
+
+        def execute(z: np.ndarray) -> np.ndarray:
+            z = np.asarray(z, dtype=np.float64).reshape(-1)
+            skill = int(np.argmax(z)) if env.discrete else np.clip(z, -1.0, 1.0).astype(np.float32)
+            env.skill = env._check(skill)
+            obs = np.concatenate([current["obs"][:-d], env.skill_vector(env.skill)])
+            out = []
+            for _ in range(primitive_horizon):
+                obs, _, _, _, _ = env.step(policy.act(obs, deterministic=deterministic))
+                out.append(np.asarray(obs[:-d], dtype=np.float64)[dims])
+            current["obs"] = np.asarray(obs, dtype=np.float32)
+            return np.array(out)
+
+        return np.asarray(obs[:-d], dtype=np.float64)[dims], execute
+
+    return factory
+
+
+def random_skill_controller(
+    execute_factory: ExecuteFactory, config: MPCConfig, sample: Callable[[np.random.Generator], np.ndarray]
+) -> Controller:
+    """A baseline that knows no model: a fresh prior skill ``sample(rng)`` every primitive."""
+
+    def control(goal: np.ndarray, seed: int) -> np.ndarray:
+        rng = np.random.default_rng(seed)
+        start, execute = execute_factory(goal, seed)
+        steps = [execute(sample(rng)) for _ in range(config.episode_length // config.primitive_horizon)]
+        return np.concatenate([start[None], *steps])[:, :2]
+
+    return control
+
+
+def best_fixed_controller(execute_factory: ExecuteFactory, config: MPCConfig, skills: np.ndarray) -> Controller:
+    """An oracle without a model: every candidate skill of ``skills`` (N, D) is held for the whole
+    episode *in the environment*, and the one with the lowest normalised distance is kept. It
+    needs N real episodes per goal where the planner needs one."""
+    skills = np.asarray(skills, dtype=np.float64)
+
+    def control(goal: np.ndarray, seed: int) -> np.ndarray:
+        best, best_nd = None, np.inf
+        for z in skills:
+            start, execute = execute_factory(goal, seed)
+            steps = [execute(z) for _ in range(config.episode_length // config.primitive_horizon)]
+            path = np.concatenate([start[None], *steps])[:, :2]
+            nd = normalized_distance(path, goal)
+            if nd < best_nd:
+                best, best_nd = path, nd
+        return best
+
+    return control

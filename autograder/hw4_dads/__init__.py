@@ -1,4 +1,4 @@
-"""Graded tests of hw4_dads (numpy and torch; the course's RunningNorm and network helpers)."""
+"""Graded tests of hw4_dads (torch, gymnasium, the course's SAC, PointMass, skill wrapper and RunningNorm)."""
 
 from autograder.sandbox import SandboxConfig
 
@@ -8,9 +8,14 @@ SANDBOX = SandboxConfig(
         "torch",
         "torch.distributions",
         "torch._dynamo",  # the first optimizer in a process imports it: seconds, so once in the fork server
+        "gymnasium",
         "rlcourse",
         "rlcourse.nets",
         "rlcourse.normalization",
+        "rlcourse.envs.pointmass",
+        "rlcourse.agents.sac",
+        "rlcourse.buffers",
+        "rlcourse.skills",
     ),
     timeout_s=30,
     memory_mb=4096,

@@ -17,5 +17,6 @@ def probe_as(sub: Submission, function: str, probe: str, *args: Any, **kwargs: A
 
 
 def call_torch(sub: Submission, function: str, *args: Any, **kwargs: Any) -> Any:
-    """The student's torch ``function`` (``"dads.name"``) on numpy arrays as tensors; see ``probes.call_torch``."""
-    return probe_as(sub, function, "call_torch", function, *args, **kwargs)
+    """The student's torch ``function`` (``"dads.name"``) on numpy arrays as tensors of a chosen dtype;
+    see ``probes.call_typed``."""
+    return probe_as(sub, function, "call_typed", function, *args, **kwargs)

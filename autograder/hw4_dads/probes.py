@@ -8,41 +8,29 @@ brute-force loops, grid search) in the grader.
 
 from __future__ import annotations
 
-import importlib
-
 import numpy as np
 import torch
+from probing import submission, submission_function, to_numpy
 from torch import distributions as td
 from torch import nn
 
-
-def _module(name: str):
-    return importlib.import_module(f"submission.{name}")
-
-
-def _fn(target: str):
-    module, name = target.rsplit(".", 1)
-    return getattr(_module(module), name)
+from rlcourse.agents.sac import actor_weights, module_weights
 
 
 def _np(x):
-    if isinstance(x, torch.Tensor):
-        x = x.detach()
-        return x.double().numpy() if x.is_floating_point() else x.numpy()
-    if isinstance(x, (tuple, list)):
-        return [_np(v) for v in x]
+    """``probing.to_numpy``, also through dicts."""
     if isinstance(x, dict):
         return {str(k): _np(v) for k, v in x.items()}
-    return x
+    return to_numpy(x)
 
 
-def call_torch(target: str, *args, dtype: str = "float64", **kwargs):
+def call_typed(target: str, *args, dtype: str = "float64", **kwargs):
     """Call ``submission.<target>`` with every numpy array as a tensor of ``dtype`` (``None``
-    arguments stay ``None``); tensors in the result come back as float64 numpy."""
+    arguments stay ``None``); returns the result as float64 numpy and the dtype it came in."""
     tdtype = getattr(torch, dtype)
     conv = [torch.as_tensor(a, dtype=tdtype) if isinstance(a, np.ndarray) else a for a in args]
     kw = {k: torch.as_tensor(v, dtype=tdtype) if isinstance(v, np.ndarray) else v for k, v in kwargs.items()}
-    out = _fn(target)(*conv, **kw)
+    out = submission_function(target)(*conv, **kw)
     if isinstance(out, torch.Tensor):
         return {"value": _np(out), "dtype": str(out.dtype).replace("torch.", "")}
     return {"value": _np(out), "dtype": type(out).__name__}
@@ -54,7 +42,7 @@ def call_torch(target: str, *args, dtype: str = "float64", **kwargs):
 
 def sample_skills(n: int, skill_dim: int, discrete: bool, seed: int) -> dict:
     """``sample_skills`` twice from Generators seeded with ``seed`` (determinism), once with ``seed + 1``."""
-    fn = _fn("dads.sample_skills")
+    fn = submission_function("dads.sample_skills")
     a = fn(np.random.default_rng(seed), n, skill_dim, discrete)
     b = fn(np.random.default_rng(seed), n, skill_dim, discrete)
     c = fn(np.random.default_rng(seed + 1), n, skill_dim, discrete)
@@ -62,7 +50,7 @@ def sample_skills(n: int, skill_dim: int, discrete: bool, seed: int) -> dict:
 
 
 def alternative_skills(skill: np.ndarray, discrete: bool, num_samples: int, seed: int) -> dict:
-    fn = _fn("dads.alternative_skills")
+    fn = submission_function("dads.alternative_skills")
     a = fn(np.random.default_rng(seed), np.asarray(skill, dtype=np.float32), discrete, num_samples)
     b = fn(np.random.default_rng(seed), np.asarray(skill, dtype=np.float32), discrete, num_samples)
     return {"a": np.asarray(a, dtype=np.float64), "b": np.asarray(b, dtype=np.float64)}
@@ -136,7 +124,8 @@ def compute_reward_case(spec: dict, s_tilde, z, delta, discrete: bool, num_sampl
     every (s~, z) it was evaluated on."""
     model = _model(spec)
     args = [torch.as_tensor(np.asarray(x), dtype=torch.float32) for x in (s_tilde, z, delta)]
-    reward = _fn("dads.compute_dads_reward")(model, *args, np.random.default_rng(seed), discrete, num_samples)
+    fn = submission_function("dads.compute_dads_reward")
+    reward = fn(model, *args, np.random.default_rng(seed), discrete, num_samples)
     return {"reward": _np(torch.as_tensor(reward)), "weights": model.weights(), "calls": model.calls}
 
 
@@ -172,7 +161,7 @@ def dads_update_case(spec: dict, batch: dict, kwargs: dict, lr: float, seed: int
     agent = RecordingAgent()
     batch = {k: np.asarray(v) for k, v in batch.items()}
     sent = {k: v.copy() for k, v in batch.items()}
-    info = _fn("dads.dads_update")(agent, model, opt, sent, np.random.default_rng(seed), **kwargs)
+    info = submission_function("dads.dads_update")(agent, model, opt, sent, np.random.default_rng(seed), **kwargs)
     return {
         "before": before,
         "after": model.weights(),
@@ -213,7 +202,8 @@ def rollout_case(model: str, start, sequences, primitive_horizon: int, goal) -> 
         return base(o, z)
 
     start, sequences = np.asarray(start, dtype=np.float64), np.asarray(sequences, dtype=np.float64)
-    out = _fn("planning.rollout_returns")(predict, start, sequences, primitive_horizon, _goal_reward(goal))
+    fn = submission_function("planning.rollout_returns")
+    out = fn(predict, start, sequences, primitive_horizon, _goal_reward(goal))
     return {"returns": np.asarray(out, dtype=np.float64), "calls": calls}
 
 
@@ -221,13 +211,14 @@ def plan_case(model: str, start, mean, goal, seed: int, kwargs: dict) -> dict:
     """``plan_skills`` on known dynamics with the goal reward, from a Generator seeded with ``seed``."""
     start, mean = np.asarray(start, dtype=np.float64), np.asarray(mean, dtype=np.float64)
     rng = np.random.default_rng(seed)
-    out = _fn("planning.plan_skills")(_known_model(model), start, mean, rng, _goal_reward(goal), **kwargs)
+    fn = submission_function("planning.plan_skills")
+    out = fn(_known_model(model), start, mean, rng, _goal_reward(goal), **kwargs)
     return {"mean": np.asarray(out, dtype=np.float64)}
 
 
 def shift_case(mean, seed: int, repeats: int) -> dict:
     """``shift_plan`` once on ``mean``, then ``repeats`` times on a (1, D) plan (the fresh rows)."""
-    fn = _fn("planning.shift_plan")
+    fn = submission_function("planning.shift_plan")
     rng = np.random.default_rng(seed)
     mean = np.asarray(mean, dtype=np.float64)
     once = np.asarray(fn(mean.copy(), rng), dtype=np.float64)
@@ -257,7 +248,8 @@ def mpc_case(start, init_mean, refined, paths, seed: int) -> dict:
         return paths[min(i, len(paths) - 1)].copy()
 
     start, init_mean = np.asarray(start, dtype=np.float64), np.asarray(init_mean, dtype=np.float64)
-    out = _fn("planning.mpc_episode")(plan, execute, start, init_mean, np.random.default_rng(seed), len(refined))
+    fn = submission_function("planning.mpc_episode")
+    out = fn(plan, execute, start, init_mean, np.random.default_rng(seed), len(refined))
     return {
         "skills": np.asarray(out["skills"], dtype=np.float64),
         "trajectory": np.asarray(out["trajectory"], dtype=np.float64),
@@ -279,7 +271,33 @@ def choose_case(table, start, horizon: int, goal, curl: float) -> dict:
         rot = np.array([[np.cos(curl), -np.sin(curl)], [np.sin(curl), np.cos(curl)]])
         return o @ rot.T + z @ table
 
-    k = _fn("planning.choose_discrete_skill")(
+    k = submission_function("planning.choose_discrete_skill")(
         predict, np.asarray(start, dtype=np.float64), len(table), horizon, _goal_reward(goal)
     )
     return {"skill": k if isinstance(k, (int, np.integer)) else np.asarray(k), "calls": calls}
+
+
+# ---------------------------------------------------------------------------------------------
+# the learning check
+
+
+def dads_learning_run(
+    seed: int,
+    skills: int,
+    total_steps: int,
+    learning_starts: int,
+    updates_per_step: float,
+    hidden: tuple[int, ...],
+    dynamics_hidden: tuple[int, ...],
+) -> dict:
+    """The student's ``train`` on the 20-wide PointMass with K discrete skills, small and seeded;
+    returns only the learned skill-dynamics model's and actor's weights (plain arrays). The grader
+    rebuilds both from the given code and evaluates them with its own rollouts and planner."""
+    d = submission("dads")
+    cfg = d.DADSConfig(
+        seed=seed, discrete=True, skill_dim=skills, total_steps=total_steps, learning_starts=learning_starts,
+        updates_per_step=updates_per_step, hidden=tuple(hidden), dynamics_hidden=tuple(dynamics_hidden),
+        env_kwargs={"size": 10.0}, episode_length=50,
+    )  # fmt: skip
+    out = d.train(cfg)
+    return {"model": module_weights(out["model"]), "actor": actor_weights(out["agent"])}

@@ -114,3 +114,44 @@ def grid_optimum(goal, primitive_horizon: int, n: int = 401) -> tuple[np.ndarray
         ret -= np.linalg.norm(o - np.asarray(goal), axis=1)
     i = int(ret.argmax())
     return zs[i], float(ret[i])
+
+
+def mixture_log_density(logits: np.ndarray, means: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """log q(y | z_k) for every skill k and row of y: logits (K, C), means (K, C, d), y (N, d) -> (K, N),
+    a unit-variance Gaussian mixture by scipy's logsumexp in float64."""
+    log_w = logits - logsumexp(logits, axis=1, keepdims=True)  # (K, C)
+    sq = ((y[None, :, None, :] - means[:, None, :, :]) ** 2).sum(-1)  # (K, N, C)
+    d = y.shape[1]
+    return logsumexp(log_w[:, None, :] - 0.5 * sq, axis=2) - 0.5 * d * math.log(2 * math.pi)
+
+
+def discrete_mpc(policy, make_env, mean_delta: np.ndarray, goals: int, primitive: int, length: int,
+                 seed: int) -> list[float]:  # fmt: skip
+    """The grader's own planner for discrete skills whose model sees z alone: skill k moves the x-y
+    position by ``mean_delta[k]`` per step in the model. Every ``primitive`` steps it simulates each
+    skill for ``primitive`` steps, executes the one with the highest summed -||u - g|| with the
+    policy's mean action, and returns each goal's normalised distance (1/H) sum_t ||g - u_t|| / ||g - u_0||."""
+    rng = np.random.default_rng(seed)
+    k = len(mean_delta)
+    steps = np.arange(1, primitive + 1)[:, None, None] * mean_delta[None]  # (H_Z, K, 2)
+    out = []
+    for j in range(goals):
+        env = make_env()
+        obs, _ = env.reset(seed=seed + 1 + j)
+        u0 = np.asarray(obs[:2], dtype=np.float64)
+        goal = u0
+        while np.linalg.norm(goal - u0) < 1.0:
+            goal = rng.uniform(-3.0, 3.0, size=2)
+        path = [u0]
+        for _ in range(length // primitive):
+            u = np.asarray(obs[:2], dtype=np.float64)
+            returns = -np.linalg.norm(u[None, None] + steps - goal, axis=-1).sum(0)  # (K,)
+            best = int(np.argmax(returns))
+            env.skill = best
+            obs = np.concatenate([np.asarray(obs[:2], dtype=np.float32), np.eye(k, dtype=np.float32)[best]])
+            for _ in range(primitive):
+                obs, _, _, _, _ = env.step(policy.act(obs, deterministic=True))
+                path.append(np.asarray(obs[:2], dtype=np.float64))
+        dist = np.linalg.norm(np.array(path) - goal, axis=1)
+        out.append(float(dist[1:].mean() / dist[0]))
+    return out

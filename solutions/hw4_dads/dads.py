@@ -35,32 +35,67 @@ statistics (``rlcourse.normalization.RunningNorm``).
 
 You implement, in this file: ``sample_skills``, ``alternative_skills``, ``mixture_log_prob``,
 ``skill_dynamics_loss``, ``dads_reward``, ``importance_weight``, ``dynamics_io``,
-``compute_dads_reward`` and ``dads_update``. The network and the predictor are given. Planning
-with the learned model is in ``planning.py``.
+``compute_dads_reward`` and ``dads_update``. Given: the config, the environment factory, the
+network and the predictor, and the training loop (``train``: the course's SAC loop,
+``rlcourse.agents.sac.train``, with ``dads_update`` as its update; ``DADSLearner`` holds what DADS
+adds to it). Planning with the learned model is in ``planning.py``; the experiments are in
+``experiment.py``.
 """
 
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
-from typing import Protocol
+from dataclasses import dataclass, field
+from functools import partial
+from typing import Any, Protocol
 
 import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import nn
 
+import rlcourse.envs  # noqa: F401  (registers rlcourse/PointMass-v0)
+from rlcourse.agents import sac
+from rlcourse.agents.sac import SACAgent, SACHooks, SACTrainConfig, Step
 from rlcourse.nets import as_tensor, mlp
 from rlcourse.normalization import RunningNorm
+from rlcourse.seeding import seed_everything
+from rlcourse.skills import SkillWrapper, make_skill_env
 
 
 @dataclass
-class DADSConfig:
-    """What DADS adds to a skill-conditioned SAC run: the skill space, the model, the reward."""
+class DADSConfig(SACTrainConfig):
+    """DADS on a Box-observation environment (a 20-wide PointMass arena by default); the SAC fields
+    are the skill policy's learner."""
 
-    seed: int = 0
-    """random seed for python, numpy, torch and the environment"""
+    env_id: str = "rlcourse/PointMass-v0"
+    """Gymnasium environment id (rlcourse/PointMass-v0, Ant-v5, ...)"""
+    env_kwargs: dict[str, Any] = field(default_factory=lambda: {"size": 10.0})
+    """keyword arguments of gymnasium.make. PointMass gets a 20-wide arena (size=10): the policy does
+    not see x-y, and on the default +-1 arena DADS's skills run into the walls within one episode"""
+    total_steps: int = 20_000
+    """environment steps of training (continuous skills on PointMass plan well after 20k, measured
+    on the mpc experiment; discrete ones need about half)"""
+    episode_length: int | None = 50
+    """time limit of one skill episode (steps); a skill is held for a whole episode, and 50 steps
+    carry the point at most 5 from the start, well inside the 20-wide arena"""
+    buffer_size: int = 10_000
+    """replay capacity: the official off-policy configs keep only the last 10,000 steps, so the data
+    stay close to the current skills"""
+    hidden: tuple[int, ...] = (64, 64)
+    """hidden layer sizes of the actor and the critics (PointMass needs little; 512 in the official Ant runs)"""
+    lr: float = 1e-3
+    """Adam learning rate of the actor and the critics (3e-4 in the official runs, which are 100 times longer)"""
+    updates_per_step: float = 0.25
+    """DADS updates per environment step: each recomputes the reward of L x B (skill, transition) pairs,
+    so DADS updates less often than plain SAC (the official schedule is 64 per 500 steps, 0.128)"""
+    alpha: float = 0.1
+    """SAC entropy temperature, fixed as in the DADS paper (the official agent_entropy = 0.1)"""
+    learn_alpha: bool = False
+    """off, as in the DADS paper: a tuned alpha would trade the skills' entropy against a reward whose
+    scale moves as the skill-dynamics model learns"""
     skill_dim: int = 2
     """D: the dimension of continuous z, or the number K of discrete (one-hot) skills"""
     discrete: bool = False
@@ -70,20 +105,90 @@ class DADSConfig:
     skills always use the K - 1 other skills)"""
     num_components: int = 4
     """C: Gaussian components of the skill-dynamics mixture (fixed unit variance)"""
-    dynamics_hidden: tuple[int, ...] = (128, 128)
-    """hidden layer sizes of the skill-dynamics network"""
+    dynamics_hidden: tuple[int, ...] = (32, 32)
+    """hidden layer sizes of the skill-dynamics network: the reward evaluates it on L x B rows per
+    update, and under the x-y prior it maps only z to a mixture over Delta, which 32 units do as
+    well as 64 (measured on the mpc experiment)"""
     dynamics_lr: float = 3e-4
     """Adam learning rate of the skill-dynamics network"""
+    dynamics_every: int = 1
+    """the model takes a step on one DADS update in this many (8: the official 8 model steps per 64
+    agent steps); the reward is recomputed on every update"""
     norm_refresh_every: int = 100
-    """refresh the model's input/target standardisation every this many environment steps"""
+    """add the collected (s~, Delta) to the model's standardisation and refresh it every this many
+    environment steps"""
     obs_dims: tuple[int, ...] | None = (0, 1)
     """state indices of o(s), the part of the state whose change Delta the model predicts
     (the x-y prior by default; None: the whole state)"""
     coord_dims: tuple[int, ...] = (0, 1)
     """state indices of global coordinates, kept out of the model's input s~"""
+    hide_coords: bool = True
+    """keep coord_dims out of the policy's and the critics' input too (the official hide_coords):
+    a skill then cannot depend on where the body is"""
     is_clip_eps: float | None = None
     """off-policy correction: weight the model's loss by clip(pi/pi_old, 1/eps, eps) when > 1
     (10 in the official off-policy configs); None: no weights"""
+
+
+@dataclass
+class DADSAntConfig(DADSConfig):
+    """DADS on the official Ant: Ant-v5 with its 29-d observation (x-y kept, no contact forces, no
+    early termination; dt 0.05), the x-y prior, D = 2 and L = 100. Networks and the update schedule
+    are scaled down from the official 512-unit networks so that a run fits a CPU (see the README)."""
+
+    env_id: str = "Ant-v5"
+    """Gymnasium environment id"""
+    env_kwargs: dict[str, Any] = field(
+        default_factory=lambda: {"include_cfrc_ext_in_observation": False, "terminate_when_unhealthy": False}
+    )
+    """the official Ant's observation and episodes: qpos and qvel only (29-d with x-y, kept by the skill
+    wrapper), and no reset when the torso leaves the healthy height range"""
+    total_steps: int = 2_000
+    """environment steps (a smoke-sized default; the paper's Ant runs use millions)"""
+    episode_length: int | None = 200
+    """the official max_env_steps"""
+    learning_starts: int = 1_000
+    """uniformly random actions first (2,000 in the official config)"""
+    hidden: tuple[int, ...] = (256, 256)
+    """hidden layer sizes of the actor and critics (512 in the official config)"""
+    dynamics_hidden: tuple[int, ...] = (128, 128)
+    """hidden layer sizes of the skill-dynamics network (512 in the official config)"""
+    update_every: int = 500
+    """the official schedule: collect 500 steps, then an update phase"""
+    updates_per_step: float = 0.128
+    """64 agent updates per 500 collected steps, as in the official config"""
+    dynamics_every: int = 8
+    """8 model steps per 64 agent steps, as in the official config"""
+    is_clip_eps: float | None = 10.0
+    """the official off-policy correction, clip(pi / pi_old, 1/10, 10)"""
+
+
+# ---------------------------------------------------------------------------------------------
+# ---- given: environment factory ----
+
+
+def make_env(config: DADSConfig) -> SkillWrapper:
+    """The skill-conditioned environment: obs = (state, v(z)) with v(z) the one-hot of a discrete z
+    or z itself, z drawn by your ``sample_skills`` at every reset (from the environment's generator,
+    so ``reset(seed=s)`` fixes it). MuJoCo bodies keep their x-y position in the observation."""
+    return make_skill_env(
+        config.env_id, config.skill_dim if config.discrete else None,
+        skill_dim=None if config.discrete else config.skill_dim, episode_length=config.episode_length,
+        keep_xy=True, env_kwargs=config.env_kwargs,
+        sampler=partial(draw_skill, skill_dim=config.skill_dim, discrete=config.discrete),
+    )  # fmt: skip
+
+
+def draw_skill(rng: np.random.Generator, skill_dim: int, discrete: bool) -> np.ndarray:
+    """One episode's skill, ``sample_skills(rng, 1, skill_dim, discrete)[0]`` (the wrapper's sampler)."""
+    return sample_skills(rng, 1, skill_dim, discrete)[0]
+
+
+def policy_columns(state_dim: int, skill_dim: int, coord_dims: Sequence[int], hide_coords: bool) -> list[int]:
+    """Columns of the observation (state, v(z)) that the policy and the critics see: everything, or
+    everything but the global coordinates when ``hide_coords`` (the official ``hide_coords``)."""
+    hidden = {int(i) for i in coord_dims} if hide_coords else set()
+    return [i for i in range(state_dim) if i not in hidden] + list(range(state_dim, state_dim + skill_dim))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -100,6 +205,11 @@ class SkillAgent(Protocol):
     def log_prob(self, obs: np.ndarray, action: np.ndarray) -> torch.Tensor:
         """log pi(a | s) (B,) of stored actions under the current policy (for ``importance_weight``)."""
         ...
+
+
+class _InplaceReLU(nn.ReLU):
+    def __init__(self) -> None:
+        super().__init__(inplace=True)
 
 
 class SkillDynamics(nn.Module):
@@ -131,12 +241,13 @@ class SkillDynamics(nn.Module):
         self.num_components = int(num_components)
         self.in_norm = RunningNorm(input_dim, refresh_every)
         self.out_norm = RunningNorm(target_dim, refresh_every)
-        self.net = mlp(input_dim + skill_dim, num_components * (1 + target_dim), hidden)
+        # in-place ReLUs: the reward evaluates this network on L x B rows, and every saved copy counts
+        self.net = mlp(input_dim + skill_dim, num_components * (1 + target_dim), hidden, activation=_InplaceReLU)
 
     def forward(self, s_tilde: torch.Tensor, z: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """(B, input_dim) and (B, D) -> mixture ``logits`` (B, C) and ``means`` (B, C, target_dim),
         the means in standardised target units."""
-        x = torch.cat([self.in_norm.normalize(s_tilde), z], dim=-1)
+        x = torch.cat([self.in_norm.normalize(s_tilde), z], dim=-1) if self.input_dim else z
         out = self.net(x)
         c = self.num_components
         return out[..., :c], out[..., c:].reshape(*out.shape[:-1], c, self.target_dim)
@@ -435,3 +546,199 @@ def dads_update(
     info.update(dynamics_loss=loss_value, log_q=log_q.mean().item(), dads_reward=reward.mean().item())
     return info
     # END SOLUTION
+
+
+# ---------------------------------------------------------------------------------------------
+# ---- given: the training loop (the course's SAC loop with dads_update as its update) ----
+
+
+class PolicyView:
+    """The SAC agent (or a rebuilt ``ActorPolicy``) seen through the policy's input columns.
+
+    The replay stores the full observation (the model needs the x-y position), while the policy
+    and critics see only ``columns`` of it (``policy_columns``). ``update`` and ``log_prob`` take
+    full observations, so ``dads_update`` handles one kind of batch; ``act`` takes full
+    observations too, so skill rollouts and the planner's executor need no special case.
+    """
+
+    def __init__(self, policy: Any, columns: Sequence[int]):
+        self.policy = policy
+        self.columns = list(columns)
+        self._index = torch.as_tensor(self.columns, dtype=torch.long)
+
+    @property
+    def rng(self) -> np.random.Generator:
+        """The exploration noise's generator (``rlcourse.skills.seeded_noise`` swaps it)."""
+        return self.policy.rng
+
+    @rng.setter
+    def rng(self, value: np.random.Generator) -> None:
+        self.policy.rng = value
+
+    def _cut(self, obs: Any) -> Any:
+        if isinstance(obs, torch.Tensor):
+            return obs.index_select(-1, self._index)
+        return np.asarray(obs, dtype=np.float32)[..., self.columns]
+
+    def act(self, obs: np.ndarray, deterministic: bool = False) -> np.ndarray:
+        """The policy's actions for full observations (obs_dim,) or (n, obs_dim)."""
+        return self.policy.act(self._cut(obs), deterministic)
+
+    def update(self, batch: dict) -> dict[str, float]:
+        """One SAC step on a batch of full observations."""
+        return self.policy.update({**batch, "obs": self._cut(batch["obs"]), "next_obs": self._cut(batch["next_obs"])})
+
+    def log_prob(self, obs: Any, action: Any) -> torch.Tensor:
+        """log pi(a | s) (B,) of stored actions at full observations."""
+        return self.policy.log_prob(self._cut(as_tensor(obs)), action)
+
+
+class DADSLearner:
+    """What DADS adds to the SAC loop (Algorithm 1, off-policy as in the official ``dads_off.py``).
+
+    - the skill-dynamics model q_phi and its Adam optimizer;
+    - its standardisation, fed with the (s~, Delta) of every collected step and refreshed every
+      ``norm_refresh_every`` steps;
+    - the behaviour policy's log pi_old(a | s) stored with each step when the off-policy
+      correction is on (the uniform density for the first, random, steps);
+    - ``dads_update`` as the loop's update, the model stepping on one update in ``dynamics_every``.
+    """
+
+    def __init__(self, config: DADSConfig, env: SkillWrapper):
+        self.config = config
+        d = config.skill_dim
+        self.state_dim = int(env.observation_space.shape[0]) - d
+        self.obs_dims = tuple(range(self.state_dim)) if config.obs_dims is None else tuple(config.obs_dims)
+        coords = {int(i) for i in config.coord_dims}
+        #: positions within o(s) that form s~ (empty under the x-y prior): what the planner passes on
+        self.input_positions = [j for j, i in enumerate(self.obs_dims) if i not in coords]
+        self.columns = policy_columns(self.state_dim, d, config.coord_dims, config.hide_coords)
+        self.model = SkillDynamics(len(self.input_positions), d, len(self.obs_dims), config.num_components,
+                                   tuple(config.dynamics_hidden), refresh_every=1)  # fmt: skip
+        self.model_opt = torch.optim.Adam(self.model.parameters(), lr=config.dynamics_lr)
+        self.rng = np.random.default_rng([config.seed, 4])  # the reward's prior draws
+        self.correction = config.is_clip_eps is not None and config.is_clip_eps > 1.0
+        self.act_dim = int(np.prod(env.action_space.shape))
+        self.pending: list[tuple[np.ndarray, np.ndarray]] = []
+        self.updates = 0
+        self.update_seconds = 0.0  # wall-clock inside dads_update: what a longer run's cost is made of
+        self._view: PolicyView | None = None
+
+    def io_kwargs(self) -> dict[str, Any]:
+        return {"obs_dims": self.obs_dims, "coord_dims": tuple(self.config.coord_dims)}
+
+    def policy_input(self, obs: np.ndarray) -> np.ndarray:
+        """What the actor sees of an observation."""
+        return np.asarray(obs, dtype=np.float32)[self.columns]
+
+    def observe_pending(self) -> None:
+        """Add the steps collected since the last refresh to the model's standardisation."""
+        if self.pending:
+            obs, next_obs = (np.stack(x).astype(np.float32) for x in zip(*self.pending))
+            s_tilde, _, delta = dynamics_io(obs, next_obs, self.config.skill_dim, **self.io_kwargs())
+            self.model.observe(s_tilde, delta)
+            self.pending = []
+
+    def extras(self, step: Step) -> dict[str, float]:
+        """Per collected step: feed the standardisation; the behaviour log-probability if needed."""
+        self.pending.append((np.asarray(step.obs, dtype=np.float32), np.asarray(step.next_obs, dtype=np.float32)))
+        if len(self.pending) >= self.config.norm_refresh_every:
+            self.observe_pending()
+        if not self.correction:
+            return {}
+        if step.step <= self.config.learning_starts:  # uniform actions: density 2^-act_dim in [-1, 1] units
+            return {"log_prob": -self.act_dim * math.log(2.0)}
+        view = self.view(step.agent)
+        return {"log_prob": float(view.log_prob(np.asarray(step.obs, dtype=np.float32)[None], step.action[None])[0])}
+
+    def view(self, agent: SACAgent) -> PolicyView:
+        if self._view is None or self._view.policy is not agent:
+            self._view = PolicyView(agent, self.columns)
+        return self._view
+
+    def update(self, agent: SACAgent, batch: dict) -> dict[str, float]:
+        """One DADS step (your ``dads_update``) on a replay batch."""
+        if float(self.model.out_norm.count) == 0:  # updates before the first refresh: standardise first
+            self.observe_pending()
+        start = time.perf_counter()
+        info = dads_update(
+            self.view(agent), self.model, self.model_opt, batch, self.rng, skill_dim=self.config.skill_dim,
+            discrete=self.config.discrete, num_samples=self.config.prior_samples, is_clip_eps=self.config.is_clip_eps,
+            update_model=self.updates % self.config.dynamics_every == 0, **self.io_kwargs(),
+        )  # fmt: skip
+        self.updates += 1
+        self.update_seconds += time.perf_counter() - start
+        return info
+
+    def hooks(self) -> SACHooks:
+        kind = f"K={self.config.skill_dim}" if self.config.discrete else f"D={self.config.skill_dim}"
+        return SACHooks(
+            update=self.update, extra_fields={"log_prob": ()} if self.correction else {}, extras=self.extras,
+            policy_input=self.policy_input, replay_input=sac.as_float32, desc=f"DADS {kind}",
+        )  # fmt: skip
+
+
+def train(config: DADSConfig) -> dict:
+    """Train DADS; returns the SAC loop's dict (``agent``, ``history`` with dynamics_loss, log_q,
+    dads_reward, critic_loss, ..., the timings) plus ``model`` (the skill dynamics), ``policy``
+    (the agent as a ``PolicyView``: acts on full observations), ``obs_dims`` and ``input_positions``
+    (what ``make_predictor`` needs) and ``update_seconds`` (wall-clock spent in ``dads_update``)."""
+    if config.dynamics_every < 1 or config.norm_refresh_every < 1:
+        raise ValueError("dynamics_every and norm_refresh_every must be >= 1")
+    seed_everything(config.seed, torch_threads=1)  # the model's initial weights are seeded too
+    env = make_env(config)
+    learner = DADSLearner(config, env)
+    out = sac.train(config, env, learner.hooks())
+    return {**out, "model": learner.model, "policy": learner.view(out["agent"]), "obs_dims": learner.obs_dims,
+            "input_positions": learner.input_positions, "update_seconds": learner.update_seconds}  # fmt: skip
+
+
+# ---------------------------------------------------------------------------------------------
+# ---- given: a skill-dynamics model for skills learned otherwise, from their rollouts ----
+
+
+def transitions(
+    traces: Sequence[Sequence[np.ndarray]], skills: Sequence[np.ndarray]
+) -> dict[str, np.ndarray]:
+    """Skill-conditioned (obs, next_obs) pairs from state traces: ``traces[i]`` holds the (T + 1,
+    state_dim) traces of the skill vector ``skills[i]`` (``rlcourse.skills.rollout_skills``)."""
+    obs, next_obs = [], []
+    for z, tz in zip(skills, traces):
+        z = np.asarray(z, dtype=np.float32)
+        for t in tz:
+            t = np.asarray(t, dtype=np.float32)
+            zs = np.repeat(z[None], len(t) - 1, axis=0)
+            obs.append(np.concatenate([t[:-1], zs], axis=1))
+            next_obs.append(np.concatenate([t[1:], zs], axis=1))
+    return {"obs": np.concatenate(obs), "next_obs": np.concatenate(next_obs)}
+
+
+def fit_skill_dynamics(
+    data: dict[str, np.ndarray],
+    skill_dim: int,
+    *,
+    obs_dims: Sequence[int] | None,
+    coord_dims: Sequence[int],
+    num_components: int = 4,
+    hidden: tuple[int, ...] = (64, 64),
+    lr: float = 1e-3,
+    steps: int = 2_000,
+    batch_size: int = 256,
+    seed: int = 0,
+) -> SkillDynamics:
+    """Fit a skill-dynamics model after the fact to transitions of fixed skills (e.g. DIAYN's): the
+    same model and loss as DADS (``dynamics_io``, ``skill_dynamics_loss``), standardised on all the
+    data, ``steps`` Adam steps on uniform minibatches. The skills are not changed."""
+    s_tilde, z, delta = dynamics_io(data["obs"], data["next_obs"], skill_dim, obs_dims, coord_dims)
+    seed_everything(seed)  # the fit's initial weights
+    model = SkillDynamics(s_tilde.shape[1], skill_dim, delta.shape[1], num_components, hidden)
+    model.observe(s_tilde, delta)
+    opt = torch.optim.Adam(model.parameters(), lr=lr)
+    rng = np.random.default_rng(seed)
+    for _ in range(steps):
+        idx = torch.as_tensor(rng.integers(0, len(z), size=batch_size))
+        loss = skill_dynamics_loss(model.log_prob(s_tilde[idx], z[idx], delta[idx]))
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+    return model

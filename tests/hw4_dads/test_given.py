@@ -104,7 +104,7 @@ def test_mpc_harness_on_known_dynamics_beats_random_skills():
         "random": random_control,
     }
     table = planning.evaluate_controllers(controllers, goals, seed=0, success_radius=cfg.success_radius)
-    assert set(table) == {"normalized_distance", "final_distance", "success_rate", "per_goal"}
+    assert set(table) == {"normalized_distance", "final_distance", "success_rate", "per_goal", "paths"}
     for key in ("normalized_distance", "final_distance", "success_rate"):
         assert set(table[key]) == set(controllers)
     nd = table["normalized_distance"]

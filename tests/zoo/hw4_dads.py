@@ -13,6 +13,7 @@ MUTANTS = [
             "test_dads_reward_brute_force",
             "test_dads_reward_limits_and_clip",
             "test_dads_update_reward_to_agent",
+            "test_dads_learns_predictable_skills",
         ],
         why="rewards transitions that other skills explain better: skills become unpredictable",
     ),

@@ -1,0 +1,369 @@
+"""Experiments of hw4: ``python -m assignments.hw4_dads.experiment NAME [--seed S] [--out DIR] [flags]``.
+
+- ``pointmass_discrete``: DADS with K = 8 one-hot skills on a 20-wide PointMass arena; skill
+  traces, the model's predicted trajectories against the real ones (the paper's Fig. 14) and the
+  held-out DADS reward of fresh rollouts.
+- ``pointmass_continuous``: DADS with z ~ U(-1, 1)^2; the heading each z ends up with over a grid
+  of skills (the paper's Fig. 5), traces, prediction error and held-out reward.
+- ``mpc``: zero-shot goal reaching by planning in skill space with the learned model (MPPI,
+  Alg. 2) against random skills, the best fixed skill, and DIAYN's skills (your hw3 DIAYN) with a
+  skill-dynamics model fitted afterwards and the same discrete planner as DADS's discrete skills.
+- ``mujoco``: DADS on the official Ant (x-y prior, D = 2, L = 100); smoke-sized by default.
+
+Each writes ``metrics.json`` and its plots into ``--out`` (default ``runs/NAME-seedS``).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from functools import partial
+from pathlib import Path
+from typing import Any
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+from rlcourse.experiment import Experiment, main
+from rlcourse.plotting import plot_curves, plot_traces, savefig
+from rlcourse.skills import evaluate_skills, rollout_skills
+
+from ..hw3_diayn.diayn import DIAYNConfig
+from ..hw3_diayn.diayn import make_env as make_diayn_env
+from ..hw3_diayn.diayn import train as train_diayn
+from .dads import (
+    DADSAntConfig,
+    DADSConfig,
+    compute_dads_reward,
+    dynamics_io,
+    fit_skill_dynamics,
+    make_env,
+    make_predictor,
+    train,
+    transitions,
+)
+from .planning import (
+    MPCConfig,
+    best_fixed_controller,
+    discrete_controller,
+    env_executor,
+    evaluate_controllers,
+    mppi_controller,
+    random_skill_controller,
+    sample_goals,
+)
+
+
+@dataclass
+class DiscreteDADSConfig(DADSConfig):
+    """DADS with K discrete one-hot skills on PointMass."""
+
+    discrete: bool = True
+    """one-hot skills, uniform over K = skill_dim"""
+    skill_dim: int = 8
+    """K: eight skills, as in hw3's DIAYN"""
+    total_steps: int = 10_000
+    """environment steps: discrete skills need fewer than continuous ones"""
+
+
+@dataclass
+class MPCExperimentConfig(MPCConfig):
+    """Goal reaching by planning with learned skills: DADS (continuous and discrete), DIAYN, baselines."""
+
+    dads_steps: int = 20_000
+    """training steps of DADS with continuous skills (D = 2), planned with MPPI"""
+    dads_discrete_steps: int = 10_000
+    """training steps of DADS with K discrete skills, planned by trying every skill (0: skip)"""
+    skills: int = 8
+    """K: discrete skills of DADS and of DIAYN"""
+    diayn_steps: int = 15_000
+    """training steps of DIAYN (your hw3 DIAYN, on the same arena and episodes)"""
+    fit_episodes: int = 10
+    """rollouts per DIAYN skill that the after-the-fact skill-dynamics model is fitted to"""
+    fit_steps: int = 2_000
+    """Adam steps of that fit"""
+    fixed_grid: int = 5
+    """the best fixed continuous skill is chosen from a fixed_grid x fixed_grid grid over [-1, 1]^2"""
+    env_kwargs: dict[str, Any] = field(default_factory=lambda: {"size": 10.0})
+    """the arena of every method (PointMass keyword arguments)"""
+
+
+# ---------------------------------------------------------------------------------------------
+# measurements shared by the experiments
+
+
+def skill_vectors(config: DADSConfig, skills: list) -> list[np.ndarray]:
+    """What the wrapper appends for each skill: one-hots of indices, or the z's themselves."""
+    if config.discrete:
+        return [np.eye(config.skill_dim, dtype=np.float32)[int(k)] for k in skills]
+    return [np.asarray(z, dtype=np.float32) for z in skills]
+
+
+def heldout_reward(result: dict, config: DADSConfig, skills: list, episodes: int, seed: int) -> float:
+    """The mean DADS reward of fresh rollouts (stochastic policy, new seeds) under the final model."""
+    traces = rollout_skills(result["policy"], partial(make_env, config), skills, episodes, seed)
+    data = transitions(traces, skill_vectors(config, skills))
+    s_tilde, z, delta = dynamics_io(data["obs"], data["next_obs"], config.skill_dim, config.obs_dims,
+                                    config.coord_dims)  # fmt: skip
+    reward = compute_dads_reward(result["model"], s_tilde, z, delta, np.random.default_rng(seed), config.discrete,
+                                 config.prior_samples)  # fmt: skip
+    return float(reward.mean())
+
+
+def predicted_vs_actual(result: dict, config: DADSConfig, skills: list, seed: int) -> tuple[list, list]:
+    """Each skill from the same start: the real trajectory (the policy's mean action) and the one the
+    model predicts, o_{t+1} = o_t + E_q[Delta] (what the planner simulates)."""
+    actual = [tz[0][:, list(result["obs_dims"])] for tz in
+              rollout_skills(result["policy"], partial(make_env, config), skills, 1, seed, deterministic=True)]
+    predict = make_predictor(result["model"], result["input_positions"])
+    predicted = []
+    for z, real in zip(skill_vectors(config, skills), actual):
+        o = [real[0].astype(np.float64)]
+        for _ in range(len(real) - 1):
+            o.append(predict(o[-1][None], z[None])[0])
+        predicted.append(np.array(o))
+    return actual, predicted
+
+
+def prediction_error(actual: list, predicted: list) -> float:
+    """Mean distance between the predicted and the real final positions."""
+    return float(np.mean([np.linalg.norm(a[-1, :2] - p[-1, :2]) for a, p in zip(actual, predicted)]))
+
+
+def plot_training(history: list[dict], out: Path, log_bound: float) -> None:
+    fig, axes = plt.subplots(1, 2, figsize=(8, 3))
+    rows = [h for h in history if "dads_reward" in h]
+    steps = np.array([h["step"] for h in rows])
+    plot_curves(axes[0], steps, {"DADS reward (batch mean)": np.array([h["dads_reward"] for h in rows])})
+    axes[0].axhline(log_bound, ls=":", color="0.5", label="ceiling log(L + 1)")
+    axes[0].legend()
+    axes[0].set(xlabel="environment steps", ylabel="nats")
+    plot_curves(axes[1], steps, {"log q(Delta | z)": np.array([h["log_q"] for h in rows])})
+    axes[1].legend()
+    axes[1].set(xlabel="environment steps", ylabel="standardised units")
+    savefig(fig, out, "curves")
+
+
+def plot_predictions(actual: list, predicted: list, out: Path, size: float, title: str) -> None:
+    fig, ax = plt.subplots(figsize=(4.4, 4.4))
+    plot_traces(ax, actual, list(range(len(actual))), size=size, title=title)
+    cmap = plt.get_cmap("tab10" if len(actual) <= 10 else "tab20")
+    for i, p in enumerate(predicted):
+        ax.plot(p[:, 0], p[:, 1], "--", color=cmap(i % cmap.N), lw=1.5, alpha=0.9)
+    savefig(fig, out, "predictions")
+
+
+def arena(config: DADSConfig) -> float:
+    return float(config.env_kwargs.get("size", 1.0))
+
+
+# ---------------------------------------------------------------------------------------------
+# the experiments
+
+
+def run_pointmass_discrete(config: DADSConfig, out: Path) -> dict:
+    result = train(config)
+    k = config.skill_dim
+    ev = evaluate_skills(result["policy"], partial(make_env, config), k, 4, seed=config.seed + 100_000,
+                         features=config.obs_dims)  # fmt: skip
+    fig, ax = plt.subplots(figsize=(4.4, 4.4))
+    traces = [t for tz in ev["traces"] for t in tz[:3]]
+    plot_traces(ax, traces, [z for z, tz in enumerate(ev["traces"]) for _ in tz[:3]], size=arena(config),
+                title=f"DADS, K={k}: 3 rollouts per skill")  # fmt: skip
+    savefig(fig, out, "traces")
+    actual, predicted = predicted_vs_actual(result, config, list(range(k)), config.seed + 200_000)
+    plot_predictions(actual, predicted, out, arena(config), "real (solid) vs predicted (dashed)")
+    plot_training(result["history"], out, np.log(k))
+    return {
+        "heldout_dads_reward": heldout_reward(result, config, list(range(k)), 4, config.seed + 300_000),
+        "reward_ceiling": float(np.log(k)),
+        "prediction_error": prediction_error(actual, predicted),
+        "skill_accuracy": ev["skill_accuracy"],
+        "mean_pairwise_final_distance": ev["mean_pairwise_final_distance"],
+        "train_seconds": result["train_seconds"],
+        "history": result["history"],
+    }
+
+
+def skill_grid(n: int) -> np.ndarray:
+    """An n x n grid over [-1, 1]^2, row-major in (z_1, z_2)."""
+    g = np.linspace(-1.0, 1.0, n)
+    return np.array([[a, b] for a in g for b in g], dtype=np.float32)
+
+
+def run_pointmass_continuous(config: DADSConfig, out: Path) -> dict:
+    if config.discrete or config.skill_dim != 2:
+        raise ValueError("pointmass_continuous draws a map over z in [-1, 1]^2: use continuous skills, skill_dim=2")
+    result = train(config)
+    n = 21
+    grid = skill_grid(n)
+    finals = np.array([tz[0][-1, :2] - tz[0][0, :2] for tz in rollout_skills(
+        result["policy"], partial(make_env, config), list(grid), 1, config.seed + 100_000, deterministic=True)])
+    heading = np.arctan2(finals[:, 1], finals[:, 0]).reshape(n, n)
+    reach = np.linalg.norm(finals, axis=1).reshape(n, n)
+    fig, axes = plt.subplots(1, 2, figsize=(8.8, 3.9))
+    im = axes[0].imshow(heading.T, origin="lower", extent=(-1, 1, -1, 1), cmap="hsv", vmin=-np.pi, vmax=np.pi)
+    fig.colorbar(im, ax=axes[0], label="final heading (rad)")
+    axes[0].set(xlabel="$z_1$", ylabel="$z_2$", title="where each skill ends up: heading")
+    im = axes[1].imshow(reach.T, origin="lower", extent=(-1, 1, -1, 1), cmap="viridis")
+    fig.colorbar(im, ax=axes[1], label="distance travelled")
+    axes[1].set(xlabel="$z_1$", ylabel="$z_2$", title=f"... and how far ({config.episode_length} steps)")
+    for ax in axes:
+        ax.grid(False)
+    savefig(fig, out, "heading")
+    probe = list(skill_grid(3))
+    actual, predicted = predicted_vs_actual(result, config, probe, config.seed + 200_000)
+    plot_predictions(actual, predicted, out, arena(config), "3 x 3 grid of z: real vs predicted")
+    plot_training(result["history"], out, np.log(config.prior_samples + 1))
+    return {
+        "heldout_dads_reward": heldout_reward(result, config, list(skill_grid(5)), 2, config.seed + 300_000),
+        "reward_ceiling": float(np.log(config.prior_samples + 1)),
+        "prediction_error": prediction_error(actual, predicted),
+        "mean_distance_travelled": float(reach.mean()),
+        "train_seconds": result["train_seconds"],
+        "history": result["history"],
+    }
+
+
+def _dads_config(config: MPCExperimentConfig, **kw: Any) -> DADSConfig:
+    return DADSConfig(seed=config.seed, env_kwargs=dict(config.env_kwargs), episode_length=config.episode_length,
+                      **kw)  # fmt: skip
+
+
+def run_mpc(config: MPCExperimentConfig, out: Path) -> dict:
+    """Every method meets the same goals from the same starts (goal j: environment seed seed + 1000 + j)."""
+    timings: dict[str, float] = {}
+    clock = _Clock(timings)
+    goals = sample_goals(np.random.default_rng([config.seed, 7]), config.num_goals, config.goal_low, config.goal_high,
+                         np.zeros(2), config.min_goal_distance)  # fmt: skip
+    controllers = {}
+    # DADS, continuous skills, MPPI
+    dcfg = _dads_config(config, total_steps=config.dads_steps)
+    dads = train(dcfg)
+    clock.lap("dads_train")
+    execute = env_executor(dads["policy"], partial(make_env, dcfg), dads["obs_dims"], config.primitive_horizon)
+    predict = make_predictor(dads["model"], dads["input_positions"])
+    controllers["dads"] = mppi_controller(predict, execute, config, dcfg.skill_dim)
+    controllers["random"] = random_skill_controller(execute, config, lambda rng: rng.uniform(-1, 1, dcfg.skill_dim))
+    controllers["best_fixed"] = best_fixed_controller(execute, config, skill_grid(config.fixed_grid))
+    eye = np.eye(config.skills)
+    # DADS, discrete skills, the discrete planner
+    if config.dads_discrete_steps > 0:
+        kcfg = _dads_config(config, total_steps=config.dads_discrete_steps, discrete=True, skill_dim=config.skills)
+        disc = train(kcfg)
+        clock.lap("dads_discrete_train")
+        kexec = env_executor(disc["policy"], partial(make_env, kcfg), disc["obs_dims"], config.primitive_horizon)
+        kpred = make_predictor(disc["model"], disc["input_positions"])
+        controllers["dads_discrete"] = discrete_controller(kpred, kexec, config, config.skills)
+    # DIAYN (hw3), a skill-dynamics model fitted afterwards, the same discrete planner
+    acfg = DIAYNConfig(seed=config.seed, skills=config.skills, total_steps=config.diayn_steps,
+                       env_kwargs=dict(config.env_kwargs), episode_length=config.episode_length)  # fmt: skip
+    diayn = train_diayn(acfg)
+    make_a = partial(make_diayn_env, acfg)
+    traces = rollout_skills(diayn["agent"], make_a, list(range(config.skills)), config.fit_episodes,
+                            seed=config.seed + 500_000)  # fmt: skip
+    model = fit_skill_dynamics(transitions(traces, list(eye.astype(np.float32))), config.skills, obs_dims=(0, 1),
+                               coord_dims=(0, 1), hidden=dcfg.dynamics_hidden, steps=config.fit_steps,
+                               seed=config.seed)  # fmt: skip
+    clock.lap("diayn_train_and_fit")
+    aexec = env_executor(diayn["agent"], make_a, (0, 1), config.primitive_horizon)
+    controllers["diayn"] = discrete_controller(make_predictor(model, []), aexec, config, config.skills)
+    controllers["diayn_best_fixed"] = best_fixed_controller(aexec, config, eye)
+
+    table = evaluate_controllers(controllers, goals, seed=config.seed + 1000, success_radius=config.success_radius)
+    clock.lap("evaluation")
+    examples = {name: table["paths"][name][:4] for name in ("dads", "diayn", "random", "best_fixed")}
+    _plot_mpc(table, examples, goals[:4], out, float(config.env_kwargs.get("size", 1.0)))
+    return {**{k: table[k] for k in ("normalized_distance", "final_distance", "success_rate", "per_goal")},
+            "goals": goals, "seconds": timings}  # fmt: skip
+
+
+class _Clock:
+    """Wall-clock and CPU seconds of consecutive phases, into ``timings`` (``NAME`` and ``NAME_cpu``)."""
+
+    def __init__(self, timings: dict[str, float]):
+        self.timings = timings
+        self.wall, self.cpu = time.perf_counter(), time.process_time()
+
+    def lap(self, name: str) -> None:
+        wall, cpu = time.perf_counter(), time.process_time()
+        self.timings[name], self.timings[f"{name}_cpu"] = wall - self.wall, cpu - self.cpu
+        self.wall, self.cpu = wall, cpu
+
+
+def _plot_mpc(table: dict, examples: dict, goals: np.ndarray, out: Path, size: float) -> None:
+    names = list(table["normalized_distance"])
+    fig, axes = plt.subplots(1, 2, figsize=(9.5, 3.8), gridspec_kw={"width_ratios": [1.3, 1]})
+    nd = [table["per_goal"][n]["normalized_distance"] for n in names]
+    axes[0].boxplot(nd, showmeans=True)
+    axes[0].set_xticks(range(1, len(names) + 1), names, rotation=25)
+    axes[0].axhline(1.0, ls=":", color="0.5")
+    axes[0].set(ylabel="normalised distance (lower is better)", title="goal reaching, one box per method")
+    ax = axes[1]
+    colors = {"dads": "C0", "diayn": "C3", "random": "0.6", "best_fixed": "C2"}
+    lim = max(3.5, float(np.abs(goals).max()) + 1)
+    for name, paths in examples.items():
+        for j, p in enumerate(paths):
+            ax.plot(p[:, 0], p[:, 1], color=colors[name], lw=1.2, alpha=0.85, label=name if j == 0 else None)
+    ax.plot(goals[:, 0], goals[:, 1], "k*", ms=10, label="goals")
+    ax.set(xlim=(-lim, lim), ylim=(-lim, lim), aspect="equal", title="four goals, each method")
+    ax.legend(fontsize=7, loc="lower left")
+    savefig(fig, out, "mpc")
+
+
+def run_mujoco(config: DADSAntConfig, out: Path) -> dict:
+    """Smoke-sized by default; see the README for the full command and its cost per 1,000 steps."""
+    result = train(config)
+    probe = list(skill_grid(3)) if not config.discrete else list(range(config.skill_dim))
+    traces = rollout_skills(result["policy"], partial(make_env, config), probe, 1, config.seed + 100_000,
+                            deterministic=True)  # fmt: skip
+    xy = [tz[0][:, list(result["obs_dims"])] for tz in traces]
+    fig, ax = plt.subplots(figsize=(4.4, 4.4))
+    plot_traces(ax, xy, list(range(len(xy))), size=None, title=f"DADS on {config.env_id}: x-y of a 3 x 3 grid of z")
+    savefig(fig, out, "traces")
+    # the cost of a long run: collection per step, and updates per step once they run (after learning_starts)
+    collect = (result["train_seconds"] - result["update_seconds"]) / config.total_steps
+    update = result["update_seconds"] / max(config.total_steps - config.learning_starts, 1)
+    return {
+        "seconds_per_1k_steps": 1000 * (collect + update),
+        "update_seconds_per_1k_steps": 1000 * update,
+        "mean_distance_travelled": float(np.mean([np.linalg.norm(t[-1] - t[0]) for t in xy])),
+        "last": result["history"][-1] if result["history"] else {},
+        "train_seconds": result["train_seconds"],
+        "train_cpu_seconds": result["train_cpu_seconds"],
+    }
+
+
+EXPERIMENTS = [
+    Experiment(
+        "pointmass_discrete",
+        DiscreteDADSConfig,
+        run_pointmass_discrete,
+        "DADS with K = 8 skills on PointMass: traces, predicted vs real trajectories, held-out DADS reward",
+        lecture_args=(),
+    ),
+    Experiment(
+        "pointmass_continuous",
+        DADSConfig,
+        run_pointmass_continuous,
+        "DADS with z ~ U(-1, 1)^2 on PointMass: the final heading over a grid of z, predictions, reward",
+        lecture_args=(),
+    ),
+    Experiment(
+        "mpc",
+        MPCExperimentConfig,
+        run_mpc,
+        "zero-shot goal reaching: MPPI over DADS skills vs random, best fixed skill and DIAYN + fitted model",
+        lecture_args=(),
+    ),
+    Experiment(
+        "mujoco",
+        DADSAntConfig,
+        run_mujoco,
+        "DADS on Ant-v5 with the x-y prior (D = 2, L = 100); smoke-sized by default (see the README)",
+    ),
+]
+
+
+if __name__ == "__main__":
+    main(EXPERIMENTS)

@@ -1,0 +1,93 @@
+"""Part 6: a small seeded learning check of the whole method, evaluated by the grader.
+
+Your ``train`` runs in the sandbox (K = 4 discrete skills, 3,000 steps on the 20-wide PointMass)
+and hands back only two sets of weights: the skill-dynamics model's and the actor's. The grader
+rebuilds both from the given code (``SkillDynamics``, ``PolicyView``) and rlcourse's actor, rolls
+the policy out itself with its own seeds, and measures two things:
+
+- the **held-out DADS reward**: the exact-marginal reward log q(Delta|z) - log (1/K) sum_j q(Delta|z_j)
+  of the returned model on the grader's fresh rollouts (its own mixture density; at most
+  log 4 = 1.39, 0 for skills the model cannot tell apart);
+- **planning with the returned model**: every 5 steps the grader simulates each skill in the
+  model, executes the best one towards a goal, and scores the paper's normalised distance
+  (1 for standing still; random skills score about 1.1).
+
+Thresholds: the constants below, with the reference's spread measured by
+``python -m benchmarks.thresholds hw4_dads --seeds 0-19`` (which runs these same measurements).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from assignments.hw4_dads.dads import PolicyView, SkillDynamics
+from autograder.api import Grade, graded
+from autograder.artefacts import actor_policy, load_network
+from autograder.hw4_dads import references as ref
+from autograder.learning import LearningCheck
+from rlcourse.skills import make_skill_env, rollout_skills
+
+K = 4
+HIDDEN, DYNAMICS_HIDDEN = (64, 64), (32, 32)
+SMALL = {"skills": K, "total_steps": 3000, "learning_starts": 500, "updates_per_step": 0.5, "hidden": HIDDEN,
+         "dynamics_hidden": DYNAMICS_HIDDEN}  # fmt: skip
+#: the grader's own seeds: rollouts, goals and planning episodes, never the student's
+EVAL_SEED = 515_151
+EPISODES, GOALS, PRIMITIVE, EPISODE_LENGTH = 4, 8, 5, 50
+
+
+def _make_env():
+    return make_skill_env("rlcourse/PointMass-v0", K, episode_length=EPISODE_LENGTH, env_kwargs={"size": 10.0})
+
+
+def dads_metrics(grade: Grade, out: dict) -> dict[str, float]:
+    """Rebuild the returned model and policy; the grader's held-out reward and planning score."""
+    model = load_network(grade, SkillDynamics(0, K, 2, 4, DYNAMICS_HIDDEN), out, "model", "skill-dynamics model")
+    actor = actor_policy(grade, out, obs_dim=K, act_dim=2, hidden=HIDDEN)
+    policy = PolicyView(actor, list(range(2, 2 + K)))  # the actor sees z only (the x-y position is hidden)
+    traces = rollout_skills(policy, _make_env, list(range(K)), EPISODES, seed=EVAL_SEED)
+    delta = np.concatenate([np.diff(t[:, :2], axis=0) for tz in traces for t in tz])
+    own = np.concatenate([np.full(len(t) - 1, k) for k, tz in enumerate(traces) for t in tz])
+    with torch.no_grad():
+        logits, means = model(torch.zeros(K, 0), torch.eye(K))
+        y = model.out_norm.normalize(torch.as_tensor(delta)).numpy()
+        mean_delta = model.predict_delta(torch.zeros(K, 0), torch.eye(K)).double().numpy()
+    log_q_all = ref.mixture_log_density(logits.double().numpy(), means.double().numpy(), y)  # (K, N)
+    if not np.all(np.isfinite(log_q_all)):
+        grade.fail("the returned skill-dynamics model gives non-finite log-likelihoods on the grader's rollouts")
+    reward = ref.exact_marginal_reward(log_q_all, own)
+    nd = ref.discrete_mpc(policy, _make_env, mean_delta, GOALS, PRIMITIVE, EPISODE_LENGTH, EVAL_SEED)
+    return {"heldout_reward": float(reward.mean()), "normalized_distance": float(np.mean(nd))}
+
+
+CHECKS = {"dads": LearningCheck("dads_learning_run", SMALL, 2020, dads_metrics)}
+
+REWARD_MIN = 0.4
+"""held-out DADS reward for its points (ceiling log 4 = 1.39; skills the model cannot tell apart
+score 0). Reference over seeds 0-19 and 2020, the grader's rollouts: [0.580, 0.975], mean 0.821
+(graded seed 0.767); about 9 s of CPU per run (31 s wall on a loaded 2-core machine)."""
+DISTANCE_MAX = 0.6
+"""normalised distance of the grader's planner with the returned model and skills, for its points
+(1 for standing still, about 1.1 for random skills). Reference: [0.297, 0.455], mean 0.339
+(graded seed 0.455)."""
+
+
+@graded(points=4, visibility="hidden", timeout=90)
+def test_dads_learns_predictable_skills(sub, grade):
+    """DADS on PointMass (K = 4, 3,000 steps): the grader's rollouts are predictable and plannable"""
+    m = CHECKS["dads"].run(sub, grade)
+    r, nd = m["heldout_reward"], m["normalized_distance"]
+    grade.part(
+        2,
+        r >= REWARD_MIN,
+        f"the held-out DADS reward of the grader's rollouts under your model is {r:.2f} (want >= {REWARD_MIN}; "
+        "at most log 4 = 1.39): the skills are not both distinct and predictable. Check the reward's sign, that "
+        "it is recomputed with the current model for every batch, and that the model learns Delta = o(s') - o(s)",
+    )
+    grade.part(
+        2,
+        nd <= DISTANCE_MAX,
+        f"planning with your model and skills reaches a normalised distance of {nd:.2f} (want <= {DISTANCE_MAX}; "
+        "1 is standing still): the model's predictions do not match what the skills do",
+    )
