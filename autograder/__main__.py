@@ -1,4 +1,4 @@
-"""``python -m autograder``: grade, check, handouts, figures, bundle."""
+"""``python -m autograder``: grade, check, handouts, figures, bundle, release, batch."""
 
 from __future__ import annotations
 
@@ -33,9 +33,14 @@ def _resolve_targets(hws: list[str], target: str) -> dict[str, Path]:
     return out
 
 
+def _secure(args: argparse.Namespace) -> bool:
+    return bool(getattr(args, "secure", False)) or os.environ.get("RLGRADE_SECURE", "0") not in ("", "0")
+
+
 def cmd_grade(args: argparse.Namespace, visible_only: bool = False) -> int:
     from autograder import report
-    from autograder.runner import assignments, grade_homework
+    from autograder.plugin import assignments, grade_homework
+    from autograder.sandbox import SecureModeError
 
     known = assignments()
     if args.hw == "all":
@@ -46,17 +51,32 @@ def cmd_grade(args: argparse.Namespace, visible_only: bool = False) -> int:
         _die(f"unknown assignment {args.hw!r}; choose one of: all, {', '.join(known)}")
     targets = _resolve_targets(hws, args.target)
     only = set(args.only.split(",")) if getattr(args, "only", None) else None
+    secure = _secure(args) and not visible_only
     results = []
     for hw, path in targets.items():
-        res = grade_homework(hw, path, only=only, visible_only=visible_only, timeout_s=getattr(args, "timeout", None))
+        try:
+            res = grade_homework(hw, path, only=only, visible_only=visible_only,
+                                 timeout_s=getattr(args, "timeout", None), secure=secure)  # fmt: skip
+        except SecureModeError as exc:
+            if args.json:
+                report.write_json(Path(args.json), report.refusal(hw, str(exc)))
+            print(f"autograder: not graded: {exc}", file=sys.stderr)
+            return 3
         results.append(res)
+    if args.json:  # the results file is complete before anything is printed
+        report.write_json(Path(args.json), report.gradescope(results))
+    for res in results:
         print(report.table(res), flush=True)
         print(flush=True)
     if len(results) > 1:
         print(report.summary(results))
+    if visible_only:
+        for res in results:
+            print(report.check_line(res))
     if args.json:
-        report.write_json(Path(args.json), report.gradescope(results))
         print(f"wrote {args.json}")
+    if not secure:
+        print(report.NOT_A_BOUNDARY)
     return 0
 
 
@@ -105,10 +125,41 @@ def cmd_figures(args: argparse.Namespace) -> int:
 
 def cmd_bundle(args: argparse.Namespace) -> int:
     from autograder.bundle import build
+    from autograder.plugin import assignments
 
-    path = build(Path(args.out))
-    print(f"wrote {path}")
+    known = assignments()
+    if args.hw != "all" and args.hw not in known:
+        _die(f"unknown assignment {args.hw!r}; choose one of: all, {', '.join(known)}")
+    for hw in known if args.hw == "all" else [args.hw]:
+        print(f"wrote {build(hw, Path(args.out))}")
     return 0
+
+
+def cmd_release(args: argparse.Namespace) -> int:
+    from autograder.release import ReleaseError, build
+
+    hws = [h for h in args.hw.split(",") if h] if args.hw else None
+    try:
+        info = build(Path(args.out), hws)
+    except ReleaseError as exc:
+        _die(str(exc))
+    print(f"wrote the student release of {', '.join(info['hws'])} to {info['out']}: "
+          f"{info['files']} files, {info['bytes'] / 1e6:.1f} MB")
+    return 0
+
+
+def cmd_batch(args: argparse.Namespace) -> int:
+    from autograder.batch import BatchError, grade_class
+
+    try:
+        return grade_class(args.hw, Path(args.submissions), Path(args.out), workers=args.workers, force=args.force,
+                           secure=not args.insecure, timeout_s=args.timeout)  # fmt: skip
+    except BatchError as exc:
+        _die(str(exc))
+    return 2
+
+
+INSTRUCTORS_ONLY = {"handouts", "figures", "bundle", "release", "batch"}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -125,6 +176,11 @@ def main(argv: list[str] | None = None) -> int:
     g.add_argument("--json", default=None, help="write Gradescope-format results to this file")
     g.add_argument("--only", default=None, help="comma-separated graded test function names")
     g.add_argument("--timeout", type=float, default=None, help="override every test's time budget (seconds)")
+    g.add_argument(
+        "--secure",
+        action="store_true",
+        help="refuse to grade unless every sandbox layer can be applied (also RLGRADE_SECURE=1)",
+    )
 
     c = sub.add_parser("check", help="run only the visible tests on your handout")
     c.add_argument("hw")
@@ -137,15 +193,39 @@ def main(argv: list[str] | None = None) -> int:
     f = sub.add_parser("figures", help="regenerate lecture figures from the reference solutions")
     f.add_argument("hw", nargs="?", default="all")
 
-    b = sub.add_parser("bundle", help="build the grading bundle (zip) for Gradescope")
-    b.add_argument("--out", default="build/autograder.zip")
+    b = sub.add_parser("bundle", help="build the Gradescope bundle of one assignment (or all)")
+    b.add_argument("hw", help="assignment id or 'all' (one zip per assignment)")
+    b.add_argument("--out", default="build", help="folder for autograder-HW.zip (default: build)")
+
+    r = sub.add_parser("release", help="write the student repository (handouts, visible tests, lectures) to OUT")
+    r.add_argument("out", help="an empty or new folder outside this repository")
+    r.add_argument("--hw", default=None, help="comma-separated assignment ids to release (default: all)")
+
+    a = sub.add_parser("batch", help="grade a class: a folder of submissions, or a Gradescope export")
+    a.add_argument("hw", help="assignment id")
+    a.add_argument("submissions", help="one sub-folder or .zip per student, or Gradescope's export (folder or .zip)")
+    a.add_argument("--out", required=True, help="results folder: DIR/<student>/results.json, grades.csv, summary.md")
+    a.add_argument("--workers", type=int, default=None, help="submissions graded at once (default: the cores)")
+    a.add_argument("--force", action="store_true", help="regrade submissions that were already graded")
+    a.add_argument("--timeout", type=float, default=None, help="override every test's time budget (seconds)")
+    a.add_argument("--insecure", action="store_true",
+                   help="grade where secure mode cannot hold (the layers that can be applied; not a boundary)")
 
     args = parser.parse_args(argv)
+    for stream in (sys.stdout, sys.stderr):  # a terminal without UTF-8 must not crash the report
+        if hasattr(stream, "reconfigure"):
+            stream.reconfigure(errors="replace")
+    if args.cmd in ("release", "batch"):  # paths as the user wrote them, before the chdir below
+        args.out = str(Path(args.out).resolve())
+        if args.cmd == "batch":
+            args.submissions = str(Path(args.submissions).resolve())
     if getattr(args, "target", None) not in (None, "assignments", "solutions"):
         args.target = str(Path(args.target).resolve())
     os.chdir(REPO)
     if str(REPO) not in sys.path:
         sys.path.insert(0, str(REPO))
+    if args.cmd in INSTRUCTORS_ONLY and not (REPO / "solutions").is_dir():
+        _die(f"{args.cmd} needs the instructors' repository (this copy has no solutions/)")
     if args.cmd == "grade":
         return cmd_grade(args)
     if args.cmd == "check":
@@ -154,6 +234,10 @@ def main(argv: list[str] | None = None) -> int:
         return cmd_handouts(args)
     if args.cmd == "figures":
         return cmd_figures(args)
+    if args.cmd == "release":
+        return cmd_release(args)
+    if args.cmd == "batch":
+        return cmd_batch(args)
     return cmd_bundle(args)
 
 

@@ -103,3 +103,41 @@ def test_check_mode_runs_only_visible_tests():
     hidden = mod.test_blahut_arimoto_random_channels._graded.name
     visible = mod.test_blahut_arimoto_closed_forms._graded.name
     assert visible[:40] in proc.stdout and hidden[:40] not in proc.stdout
+
+
+def test_the_late_import_check_tells_library_modules_from_others():
+    """Modules that appear after the first child must come from the interpreter's own folders
+    (which no child can write); a module from the repository or a temp folder is flagged. The
+    reference runs above prove that no assignment triggers it (their ``errors`` are empty)."""
+    import types
+
+    import numpy
+
+    from autograder.plugin import _from_interpreter
+
+    assert _from_interpreter(numpy) and _from_interpreter(json)
+    fake = types.ModuleType("planted")
+    fake.__file__ = str(REPO / "autograder" / "planted.py")
+    assert not _from_interpreter(fake)
+    fake.__file__ = "/tmp/rlgrade-x/planted.py"
+    assert not _from_interpreter(fake)
+
+
+@pytest.mark.parametrize("hw", HWS)
+def test_every_student_function_has_a_visible_test(hw):
+    from autograder.coverage import exercised, student_functions, untested
+
+    assert student_functions(hw), f"{hw} has no TODO(student) functions"
+    missing = untested(hw)
+    assert not missing, f"{hw}: no visible test exercises {missing}; students could check them only by submitting"
+    assert exercised(hw)["hidden"] <= set(student_functions(hw))
+
+
+def test_check_ends_with_the_visible_points_and_what_hidden_tests_grade():
+    proc = subprocess.run(
+        [sys.executable, "-m", "autograder", "check", "hw1_info_theory", "--target", "solutions"],
+        cwd=REPO, capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    last = [ln for ln in proc.stdout.splitlines() if ln.startswith("hw1_info_theory:")]
+    assert last and "visible points" in last[-1] and "graded by hidden tests" in last[-1], proc.stdout[-500:]
