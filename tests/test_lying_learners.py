@@ -26,6 +26,16 @@ LIARS = {
             return {"agent": agent, "discriminator": disc, "history": [], "skill_accuracy": 1.0,
                     "discriminator_accuracy": 1.0, "mean_pairwise_final_distance": 2.0, "success_rate": 1.0}
     '''),
+    "hw4_dads": ("dads.py", ["test_dads_learns_predictable_skills"], '''
+        def train(config):
+            """No learning; a perfect reward and a perfect planner score."""
+            env = make_env(config)
+            learner = DADSLearner(config, env)
+            agent = SACAgent(len(learner.columns), env.action_space.shape[0], config)
+            return {"agent": agent, "model": learner.model, "policy": learner.view(agent), "history": [],
+                    "obs_dims": learner.obs_dims, "input_positions": learner.input_positions, "update_seconds": 0.0,
+                    "heldout_dads_reward": math.log(config.skill_dim), "normalized_distance": 0.0}
+    '''),
     "hw5_option_critic": ("option_critic.py", ["test_option_critic_learns", "test_option_critic_recovers"], '''
         def train(config):
             """No learning; one-step episodes and terminations that look trained."""

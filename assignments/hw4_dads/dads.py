@@ -35,8 +35,11 @@ statistics (``rlcourse.normalization.RunningNorm``).
 
 You implement, in this file: ``sample_skills``, ``alternative_skills``, ``mixture_log_prob``,
 ``skill_dynamics_loss``, ``dads_reward``, ``importance_weight``, ``dynamics_io``,
-``compute_dads_reward`` and ``dads_update``. The network and the predictor are given. Planning
-with the learned model is in ``planning.py``.
+``compute_dads_reward`` and ``dads_update``. Given: the config, the environment factory, the
+network and the predictor, and the training loop (``train``: the course's SAC loop,
+``rlcourse.agents.sac.train``, with ``dads_update`` as its update; ``DADSLearner`` holds what DADS
+adds to it). Planning with the learned model is in ``planning.py``; the experiments are in
+``experiment.py``.
 """
 
 from __future__ import annotations
@@ -73,9 +76,11 @@ class DADSConfig(SACTrainConfig):
     """keyword arguments of gymnasium.make. PointMass gets a 20-wide arena (size=10): the policy does
     not see x-y, and on the default +-1 arena DADS's skills run into the walls within one episode"""
     total_steps: int = 20_000
-    """environment steps of training"""
+    """environment steps of training (continuous skills on PointMass plan well after 20k, measured
+    on the mpc experiment; discrete ones need about half)"""
     episode_length: int | None = 50
-    """time limit of one skill episode (steps); a skill is held for a whole episode"""
+    """time limit of one skill episode (steps); a skill is held for a whole episode, and 50 steps
+    carry the point at most 5 from the start, well inside the 20-wide arena"""
     buffer_size: int = 10_000
     """replay capacity: the official off-policy configs keep only the last 10,000 steps, so the data
     stay close to the current skills"""

@@ -21,6 +21,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+import rlcourse.envs.pointmass  # noqa: F401  (the grader builds PointMass envs: import before any child runs)
 from assignments.hw4_dads.dads import PolicyView, SkillDynamics
 from autograder.api import Grade, graded
 from autograder.artefacts import actor_policy, load_network

@@ -62,8 +62,10 @@ class DiscreteDADSConfig(DADSConfig):
     """one-hot skills, uniform over K = skill_dim"""
     skill_dim: int = 8
     """K: eight skills, as in hw3's DIAYN"""
-    total_steps: int = 10_000
-    """environment steps: discrete skills need fewer than continuous ones"""
+    total_steps: int = 20_000
+    """environment steps. The skills are set after 10k, but the 10,000-step replay then still holds
+    the first, random and slower, steps, so the model's predicted paths fall short of the real ones
+    (final-position error 2.2 at 10k, 0.5 at 20k, seed 0)"""
 
 
 @dataclass
