@@ -578,6 +578,7 @@ class DADSLearner:
         self.pending: list[tuple[np.ndarray, np.ndarray]] = []
         self.updates = 0
         self.update_seconds = 0.0  # wall-clock inside dads_update: what a longer run's cost is made of
+        self.last_dynamics_loss = float("nan")  # the model's loss at its latest step (for the log)
         self._view: PolicyView | None = None
 
     def io_kwargs(self) -> dict[str, Any]:
@@ -617,13 +618,20 @@ class DADSLearner:
         if float(self.model.out_norm.count) == 0:  # updates before the first refresh: standardise first
             self.observe_pending()
         start = time.perf_counter()
+        step_model = self.updates % self.config.dynamics_every == 0
         info = dads_update(
             self.view(agent), self.model, self.model_opt, batch, self.rng, skill_dim=self.config.skill_dim,
             discrete=self.config.discrete, num_samples=self.config.prior_samples, is_clip_eps=self.config.is_clip_eps,
-            update_model=self.updates % self.config.dynamics_every == 0, **self.io_kwargs(),
+            update_model=step_model, **self.io_kwargs(),
         )  # fmt: skip
         self.updates += 1
         self.update_seconds += time.perf_counter() - start
+        # the loop averages each logged key over its window: an update without a model step logs the
+        # model's loss of its latest step, not NaN (with dynamics_every > 1 most updates have none)
+        if step_model:
+            self.last_dynamics_loss = info.get("dynamics_loss", float("nan"))
+        elif "dynamics_loss" in info:
+            info = {**info, "dynamics_loss": self.last_dynamics_loss}
         return info
 
     def hooks(self) -> SACHooks:

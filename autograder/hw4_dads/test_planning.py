@@ -214,7 +214,7 @@ def _chooser_expected(table, start, horizon, goal, curl, score="sum"):
     scores = []
     for k in range(len(table)):
         o, dists = np.asarray(start, dtype=np.float64), []
-        for _ in range(horizon):
+        for _ in range(int(horizon)):
             o = rot @ o + table[k]
             dists.append(np.linalg.norm(o - goal))
         scores.append({"sum": -sum(dists), "final": -dists[-1], "first": -dists[0]}[score])
