@@ -101,26 +101,18 @@ def cmd_handouts(args: argparse.Namespace) -> int:
 
 
 def cmd_figures(args: argparse.Namespace) -> int:
-    import importlib
-
-    from rlcourse.config import config_from_namespace
-    from rlcourse.experiment import build_parser, run_experiment
+    from autograder.figures import regenerate
 
     hws = sorted(p.name for p in (REPO / "solutions").iterdir() if (p / "experiment.py").exists())
     if args.hw != "all":
         if args.hw not in hws:
             _die(f"unknown assignment {args.hw!r}; choose one of: all, {', '.join(hws)}")
         hws = [args.hw]
-    for hw in hws:
-        mod = importlib.import_module(f"solutions.{hw}.experiment")
-        for exp in mod.EXPERIMENTS:
-            if exp.lecture_args is None:
-                continue
-            out = REPO / "lectures" / "figures" / hw / exp.name
-            ns = build_parser([exp]).parse_args([exp.name, *exp.lecture_args])
-            print(f"{hw} {exp.name} {' '.join(exp.lecture_args)} -> {out.relative_to(REPO)}", flush=True)
-            run_experiment(exp, config_from_namespace(exp.config, ns), out)
-    return 0
+    results = regenerate(hws, workers=args.workers)
+    failed = sorted(k for k, v in results.items() if isinstance(v, str))
+    for key in failed:
+        print(f"FAILED {key}: {results[key]}")
+    return 1 if failed else 0
 
 
 def cmd_bundle(args: argparse.Namespace) -> int:
@@ -192,6 +184,8 @@ def main(argv: list[str] | None = None) -> int:
 
     f = sub.add_parser("figures", help="regenerate lecture figures from the reference solutions")
     f.add_argument("hw", nargs="?", default="all")
+    f.add_argument("--workers", type=int, default=None,
+                   help="experiments run in parallel, one thread each (default: the cores)")
 
     b = sub.add_parser("bundle", help="build the Gradescope bundle of one assignment (or all)")
     b.add_argument("hw", help="assignment id or 'all' (one zip per assignment)")

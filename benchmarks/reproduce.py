@@ -8,12 +8,17 @@ seed and flags (``--quick``: a small budget that checks the pipeline, not the cl
 ``metrics.json`` and figures under ``--runs`` (default ``runs/reproduce``), and becomes a row of
 ``DIR/REPRODUCTION.md`` (default: the repository root): the paper, the figure or table it
 reproduces, the paper's number or claim, ours, the wall-clock, and a link to the figure.
+
+A re-run resumes: a row whose folder already holds a ``metrics.json`` made with the same flags is read
+back (``--force`` runs it again), so ``--runs lectures/figures`` reuses the lecture figures' runs.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import importlib
+import json
 import os
 import sys
 import time
@@ -23,6 +28,7 @@ from pathlib import Path
 
 from rlcourse.config import config_from_namespace
 from rlcourse.experiment import build_parser, run_experiment
+from rlcourse.logger import to_jsonable
 
 REPO = Path(__file__).resolve().parent.parent
 RUN_BY_DEFAULT = False  # an hour at full size: run it by name
@@ -51,6 +57,7 @@ class Row:
         return f"{self.hw}:{self.experiment}"
 
 
+# fmt: off
 ROWS: list[Row] = [
     Row("hw2_soft_q", "cartpole", ("--seed", "0"), ("--total-steps", "3000"),
         "soft Q-learning (Haarnoja et al. 2017), discrete form", "Sec. 3 (soft Bellman backup)",
@@ -70,6 +77,16 @@ ROWS: list[Row] = [
         "a meta-controller over DIAYN skills solves a sparse task that SAC from scratch does not",
         lambda m: f"success {m['meta_final_success']:.2f} (skills) vs {m['sac_final_success']:.2f} (SAC)",
         "hierarchy.png"),
+    Row("hw3_diayn", "mujoco", ("--seed", "0", "--env-id", "HalfCheetah-v5", "--xy-prior", "--skills", "10",
+                                "--total-steps", "100000", "--episode-length", "200", "--learning-starts", "5000",
+                                "--hidden", "128", "128", "--updates-per-step", "0.5", "--eval-episodes", "4"),
+        ("--env-id", "HalfCheetah-v5", "--xy-prior", "--skills", "4", "--total-steps", "2000",
+         "--learning-starts", "1000", "--episode-length", "200"),
+        "Eysenbach et al. 2019", "Fig. 3 / Sec. 4.2 (locomotion skills, x-y prior)",
+        "skills that run forwards, backwards and at different speeds, told apart from the x position",
+        lambda m: f"held-out accuracy from x {m['skill_accuracy']:.2f} (random policy "
+                  f"{m['random_policy_accuracy']:.2f}, chance 0.1); final-x spread {m['spread_ratio']:.0f}x "
+                  f"a random policy's", "traces.png"),
     Row("hw5_option_critic", "fourrooms", ("--seed", "1"), ("--runs", "20", "--episodes", "200",
                                                             "--switch-episode", "100"),
         "Bacon, Harb & Precup 2017, The Option-Critic Architecture", "Fig. 2 (four-rooms transfer)",
@@ -88,18 +105,37 @@ ROWS: list[Row] = [
         lambda m: f"success {m['success_rate']:.2f} at the end; 0.9 first at {m['steps_to_success_0.9']} steps",
         "success.png"),
 ]
+# fmt: on
 
 
-def run_row(row: Row, runs: Path, quick: bool) -> tuple[dict, float, Path]:
-    """Run one row's experiment with the reference solution; returns (metrics, seconds, output folder)."""
+def run_row(row: Row, runs: Path, quick: bool, force: bool = False) -> tuple[dict, float, Path]:
+    """Run one row's experiment with the reference solution (or read back a finished run with the same
+    flags unless ``force``); returns (metrics, seconds, output folder)."""
     module = importlib.import_module(f"solutions.{row.hw}.experiment")
     exp = next(e for e in module.EXPERIMENTS if e.name == row.experiment)
     argv = [row.experiment, *(row.quick_args if quick else row.args)]
     config = config_from_namespace(exp.config, build_parser([exp]).parse_args(argv))
     out = runs / row.hw / row.experiment
+    done = previous_run(out, config)
+    if done is not None and not force:
+        return done, float(done.get("wall_seconds", 0.0)), out
     start = time.perf_counter()
     metrics = run_experiment(exp, config, out)
     return metrics, time.perf_counter() - start, out
+
+
+def previous_run(out: Path, config: object) -> dict | None:
+    """The metrics of a finished run in ``out`` with exactly this configuration, else None.
+
+    A re-run of ``reproduce`` resumes: rows already run with the same flags are read back, not run again.
+    ``--runs lectures/figures`` reuses the lecture figures' runs (the same folder layout) where their flags
+    are the same as the row's."""
+    try:
+        metrics = json.loads((out / "metrics.json").read_text())
+    except (OSError, ValueError):
+        return None
+    same = metrics.get("config") == json.loads(json.dumps(to_jsonable(dataclasses.asdict(config))))
+    return metrics if same else None
 
 
 def table(results: list[tuple[Row, str, float, Path | None]], doc: Path, quick: bool) -> str:
@@ -119,8 +155,10 @@ def table(results: list[tuple[Row, str, float, Path | None]], doc: Path, quick: 
         total += seconds
         fig = out / row.figure if out is not None else None
         link = f"[{row.figure}]({os.path.relpath(fig, doc.parent)})" if fig is not None and fig.exists() else "—"
-        lines.append(f"| {row.hw} | `{row.experiment} {' '.join(row.quick_args if quick else row.args)}` | "
-                     f"{row.paper} | {row.reproduces} | {row.claim} | {ours} | {seconds / 60:.1f} min | {link} |")
+        lines.append(
+            f"| {row.hw} | `{row.experiment} {' '.join(row.quick_args if quick else row.args)}` | "
+            f"{row.paper} | {row.reproduces} | {row.claim} | {ours} | {seconds / 60:.1f} min | {link} |"
+        )
     lines += ["", f"Total wall-clock: {total / 60:.1f} min."]
     return "\n".join(lines) + "\n"
 
@@ -131,6 +169,7 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--out", type=Path, default=REPO, help="folder of REPRODUCTION.md (default: the repository root)")
     p.add_argument("--runs", type=Path, default=REPO / "runs" / "reproduce", help="where the runs write their files")
     p.add_argument("--only", default=None, help="comma-separated rows, e.g. hw3_diayn:pointmass")
+    p.add_argument("--force", action="store_true", help="run every row again, even one already run with its flags")
     args = p.parse_args(argv if argv is not None else [])
     rows = ROWS if not args.only else [r for r in ROWS if r.key in set(args.only.split(","))]
     os.environ.setdefault("RLCOURSE_PROGRESS", "plain")
@@ -139,7 +178,7 @@ def main(argv: list[str] | None = None) -> dict:
     for i, row in enumerate(rows, 1):
         print(f"[{i}/{len(rows)}] {row.key} ... ({(time.perf_counter() - start) / 60:.1f} min so far)", flush=True)
         try:
-            metrics, seconds, out = run_row(row, args.runs, args.quick)
+            metrics, seconds, out = run_row(row, args.runs, args.quick, args.force)
             ours = row.ours(metrics)
         except Exception as exc:  # noqa: BLE001  (one broken row must not hide the others)
             metrics, seconds, out, ours = {}, 0.0, None, f"failed: {type(exc).__name__}: {exc}"

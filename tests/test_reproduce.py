@@ -1,0 +1,39 @@
+"""``python -m benchmarks.reproduce``: a quick row runs, becomes a table row with its figure, and a
+second run resumes from the first instead of training again."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from benchmarks import reproduce
+
+ROW = "hw6_her:bitflip_compare"  # the cheapest quick row (a few seconds)
+
+
+def test_quick_row_writes_the_table_and_resumes(tmp_path: Path) -> None:
+    args = ["--quick", "--only", ROW, "--runs", str(tmp_path / "runs"), "--out", str(tmp_path)]
+    first = reproduce.main(args)
+    assert not first[ROW]["ours"].startswith("failed"), first[ROW]["ours"]
+    doc = (tmp_path / "REPRODUCTION.md").read_text()
+    row = next(line for line in doc.splitlines() if line.startswith("| hw6_her | `bitflip_compare"))
+    assert "[her_vs_dqn.png](runs/hw6_her/bitflip_compare/her_vs_dqn.png)" in row, row
+    assert "Quick mode" in doc
+    metrics = tmp_path / "runs" / "hw6_her" / "bitflip_compare" / "metrics.json"
+    stamp = metrics.stat().st_mtime_ns
+    second = reproduce.main(args)
+    assert metrics.stat().st_mtime_ns == stamp, "a row already run with the same flags was run again"
+    assert second[ROW]["ours"] == first[ROW]["ours"]
+    reproduce.main([*args, "--force"])
+    assert metrics.stat().st_mtime_ns != stamp, "--force did not run the row again"
+
+
+def test_every_row_names_an_experiment_and_parses() -> None:
+    import importlib
+
+    from rlcourse.experiment import build_parser
+
+    for row in reproduce.ROWS:
+        exps = {e.name: e for e in importlib.import_module(f"solutions.{row.hw}.experiment").EXPERIMENTS}
+        assert row.experiment in exps, row.key
+        for argv in (row.args, row.quick_args):
+            build_parser([exps[row.experiment]]).parse_args([row.experiment, *argv])
