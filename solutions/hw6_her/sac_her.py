@@ -56,10 +56,14 @@ class ReacherHERConfig(SACTrainConfig):
     normalize_inputs: bool = True
     """standardise s || g by running statistics (HER's input normalisation): the joint velocities and the
     goal coordinates differ in scale by two orders of magnitude"""
+    target_bounds: tuple[float, float] | None = (-50.0, 0.0)
+    """clip the critics' target to the returns a -1/0 reward allows, [-1/(1-gamma), 0] (HER paper,
+    Appendix A): early over-estimates cannot run away while the goal is still rarely reached"""
     eval_every: int = 1_000
     """environment steps between evaluations"""
-    eval_episodes: int = 100
-    """deterministic evaluation episodes, each with a fresh goal"""
+    eval_episodes: int = 200
+    """deterministic evaluation episodes, each with a fresh goal (200: one standard error of a 0.95
+    success rate is 0.015, so a dip below the 0.9 line is a real one)"""
 
 
 def make_env(distance_threshold: float) -> gym.Env:
