@@ -130,6 +130,28 @@ def compare(seed: int, steps: int, eval_every: int, eval_episodes: int) -> dict:
     return row
 
 
+def _fmt(x: float | None, spec: str) -> str:
+    return "—" if x is None else format(x, spec)
+
+
+def table(rows: list[dict], eval_episodes: int) -> str:
+    """The per-seed Markdown table of the comparison (steps and training time to 90% success)."""
+    lines = [
+        f"| seed | steps to 0.9: course / SB3 | ratio | wall-clock s: course / SB3 | ratio | CPU ratio "
+        f"| course: lowest after 0.9 / final ({eval_episodes} goals) |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['seed']} | {_fmt(r['course_steps_to_0.9'], '.0f')} / {_fmt(r['sb3_steps_to_0.9'], '.0f')} "
+            f"| {_fmt(r['steps_ratio'], '.2f')} | {_fmt(r['course_seconds_to_0.9'], '.0f')} / "
+            f"{_fmt(r['sb3_seconds_to_0.9'], '.0f')} | {_fmt(r['seconds_ratio'], '.2f')} "
+            f"| {_fmt(r['cpu_ratio'], '.2f')} "
+            f"| {_fmt(r['course_min_success_after_0.9'], '.2f')} / {r['course_final_success']:.2f} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
 def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(prog="python -m benchmarks.her_vs_sb3", description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=10_000, help="environment steps of the course's learner")
@@ -142,6 +164,7 @@ def main(argv: list[str] | None = None) -> dict:
 
     os.environ.setdefault("RLCOURSE_PROGRESS", "off")
     rows = []
+    args.out.mkdir(parents=True, exist_ok=True)
     for seed in _seeds(args.seeds):
         rows.append(compare(seed, args.steps, args.eval_every, args.eval_episodes))
         r = rows[-1]
@@ -149,11 +172,13 @@ def main(argv: list[str] | None = None) -> dict:
               f"(ratio {r['steps_ratio']}), wall-clock ratio {r['seconds_ratio']}, CPU ratio {r['cpu_ratio']}; "
               f"course final {r['course_final_success']:.2f}, min after 0.9 {r['course_min_success_after_0.9']}",
               flush=True)  # fmt: skip
-    figures = {"steps": args.steps, "eval_every": args.eval_every, "eval_episodes": args.eval_episodes,
-               "rows": rows,
-               "evaluation": f"{args.eval_episodes} fresh goals each, deterministic policy, success at the last step"}
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "results.json").write_text(json.dumps(figures, indent=2) + "\n")
+        evaluation = f"{args.eval_episodes} fresh goals each, deterministic policy, success at the last step"
+        figures = {"steps": args.steps, "eval_every": args.eval_every, "eval_episodes": args.eval_episodes,
+                   "rows": rows, "evaluation": evaluation}
+        # written after every seed, so an interrupted run keeps the seeds it finished
+        (args.out / "results.json").write_text(json.dumps(figures, indent=2) + "\n")
+        (args.out / "results.md").write_text(table(rows, args.eval_episodes))
+    print(table(rows, args.eval_episodes))
     return figures
 
 
