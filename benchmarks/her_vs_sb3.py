@@ -31,18 +31,11 @@ from pathlib import Path
 
 import numpy as np
 
+from benchmarks import parse_seeds
 from solutions.hw6_her.sac_her import ReacherHERConfig, make_env
 from solutions.hw6_her.sac_her import train as train_reference
 
 LEVEL = 0.9
-
-
-def _seeds(text: str) -> list[int]:
-    out: list[int] = []
-    for part in text.split(","):
-        lo, _, hi = part.partition("-")
-        out += list(range(int(lo), int(hi) + 1)) if hi else [int(lo)]
-    return out
 
 
 def _first(curve: dict, key: str, level: float = LEVEL) -> float | None:
@@ -165,7 +158,7 @@ def main(argv: list[str] | None = None) -> dict:
     os.environ.setdefault("RLCOURSE_PROGRESS", "off")
     rows = []
     args.out.mkdir(parents=True, exist_ok=True)
-    for seed in _seeds(args.seeds):
+    for seed in parse_seeds(args.seeds):
         rows.append(compare(seed, args.steps, args.eval_every, args.eval_episodes))
         r = rows[-1]
         print(f"seed {seed}: 0.9 at {r['course_steps_to_0.9']} vs {r['sb3_steps_to_0.9']} steps "

@@ -51,10 +51,12 @@ class Row:
     claim: str
     ours: Callable[[dict], str]
     figure: str
+    name: str = ""
+    """the row's name and folder when two rows run the same experiment (default: the experiment's)"""
 
     @property
     def key(self) -> str:
-        return f"{self.hw}:{self.experiment}"
+        return f"{self.hw}:{self.name or self.experiment}"
 
 
 # fmt: off
@@ -85,8 +87,8 @@ ROWS: list[Row] = [
         "Eysenbach et al. 2019", "Fig. 3 / Sec. 4.2 (locomotion skills, x-y prior)",
         "skills that run forwards, backwards and at different speeds, told apart from the x position",
         lambda m: f"held-out accuracy from x {m['skill_accuracy']:.2f} (random policy "
-                  f"{m['random_policy_accuracy']:.2f}, chance 0.1); final-x spread {m['spread_ratio']:.0f}x "
-                  f"a random policy's", "traces.png"),
+                  f"{m['random_policy_accuracy']:.2f}, chance 0.1); final-x spread {m['spread_ratio']:.1f}x "
+                  f"a random policy's", "traces.png", "mujoco_cheetah"),
     Row("hw5_option_critic", "fourrooms", ("--seed", "1"), ("--runs", "20", "--episodes", "200",
                                                             "--switch-episode", "100"),
         "Bacon, Harb & Precup 2017, The Option-Critic Architecture", "Fig. 2 (four-rooms transfer)",
@@ -115,7 +117,7 @@ def run_row(row: Row, runs: Path, quick: bool, force: bool = False) -> tuple[dic
     exp = next(e for e in module.EXPERIMENTS if e.name == row.experiment)
     argv = [row.experiment, *(row.quick_args if quick else row.args)]
     config = config_from_namespace(exp.config, build_parser([exp]).parse_args(argv))
-    out = runs / row.hw / row.experiment
+    out = runs / row.hw / (row.name or row.experiment)
     done = previous_run(out, config)
     if done is not None and not force:
         return done, float(done.get("wall_seconds", 0.0)), out

@@ -25,16 +25,10 @@ from typing import Any
 
 import numpy as np
 
+from benchmarks import parse_seeds
+
 REPO = Path(__file__).resolve().parent.parent
 RUN_BY_DEFAULT = False  # minutes per assignment: `python -m benchmarks thresholds` or the module itself
-
-
-def _seeds(text: str) -> list[int]:
-    out: list[int] = []
-    for part in text.split(","):
-        lo, _, hi = part.partition("-")
-        out += list(range(int(lo), int(hi) + 1)) if hi else [int(lo)]
-    return out
 
 
 def learning_checks(hw: str) -> dict[str, Any]:
@@ -103,7 +97,7 @@ def main(argv: list[str] | None = None) -> dict:
     for hw in hws:
         names = [args.check] if args.check else list(learning_checks(hw))
         for name in names:
-            res = measure(hw, name, _seeds(args.seeds), args.workers)
+            res = measure(hw, name, parse_seeds(args.seeds), args.workers)
             results[f"{hw}:{name}"] = res
             cols = "; ".join(f"{k} in [{v['min']:.4g}, {v['max']:.4g}] mean {v['mean']:.4g} "
                              f"(graded seed {v['graded_seed']:.4g})" for k, v in res["metrics"].items())
