@@ -318,7 +318,7 @@ def evaluate_skills(
 
     Returns ``traces`` (per skill, a list of (T + 1, state_dim) arrays), ``final_positions``
     (K, len(position)) per-skill means, ``skill_accuracy`` (:func:`heldout_accuracy` on every
-    visited state after the start), ``mean_pairwise_final_distance`` (between the skills' mean
+    visited state after the start; None for one episode per skill), ``mean_pairwise_final_distance`` (between the skills' mean
     final positions) and ``final_spread`` (per skill, :func:`final_spread`).
     """
     traces = rollout_skills(policy, make_env, list(range(num_skills)), episodes, seed, deterministic)
@@ -331,7 +331,9 @@ def evaluate_skills(
             eps.append(np.full(len(f), e))
     pos = [i for i in position if i < traces[0][0].shape[1]]
     finals = np.array([np.mean([t[-1, pos] for t in tz], axis=0) for tz in traces])
-    acc = heldout_accuracy(np.concatenate(feats), np.concatenate(labels), np.concatenate(eps), num_skills, seed)
+    acc = None  # one episode per skill leaves nothing to hold out
+    if episodes >= 2:
+        acc = heldout_accuracy(np.concatenate(feats), np.concatenate(labels), np.concatenate(eps), num_skills, seed)
     return {
         "traces": traces,
         "final_positions": finals,

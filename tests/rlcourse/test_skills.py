@@ -134,3 +134,12 @@ def test_evaluate_skills_of_distinct_directions():
     assert ev["skill_accuracy"] > 0.9
     np.testing.assert_allclose(ev["final_positions"][0], [1.0, 0.0], atol=0.05)
     assert ev["mean_pairwise_final_distance"] > 1.0 and max(ev["final_spread"]) < 0.05
+
+
+def test_evaluate_skills_with_one_episode_per_skill_has_no_accuracy():
+    """One rollout per skill (SMERL's deterministic skills) leaves nothing to hold out."""
+    k = 3
+    make = partial(make_skill_env, "rlcourse/PointMass-v0", k, episode_length=10)
+    ev = evaluate_skills(_Constant(k), make, k, episodes=1, seed=0, deterministic=True)
+    assert ev["skill_accuracy"] is None
+    assert len(ev["traces"]) == k and all(len(tz) == 1 for tz in ev["traces"])
