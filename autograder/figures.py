@@ -5,6 +5,10 @@ and writes its plots and ``metrics.json`` to ``lectures/figures/HW/NAME/``. The 
 independent, so they run in ``workers`` processes (default: the cores), longest first (by the
 ``wall_seconds`` of their last run), each on one thread; a failing experiment is reported at the
 end and the others still run. ``make figures`` calls this.
+
+The long MuJoCo runs (DIAYN on HalfCheetah, DADS on Ant) are rows of ``benchmarks/reproduce.py``
+instead: ``python -m benchmarks.reproduce --only hw3_diayn:mujoco_cheetah,hw4_dads:mujoco --runs
+lectures/figures`` regenerates their lecture figures.
 """
 
 from __future__ import annotations

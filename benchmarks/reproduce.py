@@ -89,6 +89,11 @@ ROWS: list[Row] = [
         lambda m: f"held-out accuracy from x {m['skill_accuracy']:.2f} (random policy "
                   f"{m['random_policy_accuracy']:.2f}, chance 0.1); final-x spread {m['spread_ratio']:.1f}x "
                   f"a random policy's", "traces.png", "mujoco_cheetah"),
+    Row("hw4_dads", "mujoco", ("--seed", "0", "--total-steps", "100000"), ("--total-steps", "2000"),
+        "Sharma et al. 2020", "Sec. 6 (Ant skills under the x-y prior)",
+        "Ant skills whose x-y motion the skill dynamics predicts (millions of steps in the paper)",
+        lambda m: f"{m['mean_distance_travelled']:.2f} travelled per episode after 100k steps (no gait yet)",
+        "traces.png"),
     Row("hw4_dads", "mpc", ("--seed", "0"),
         ("--dads-steps", "3000", "--dads-discrete-steps", "2000", "--diayn-steps", "2000", "--num-goals", "5"),
         "Sharma et al. 2020, Dynamics-Aware Unsupervised Discovery of Skills",

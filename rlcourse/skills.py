@@ -318,8 +318,8 @@ def evaluate_skills(
 
     Returns ``traces`` (per skill, a list of (T + 1, state_dim) arrays), ``final_positions``
     (K, len(position)) per-skill means, ``skill_accuracy`` (:func:`heldout_accuracy` on every
-    visited state after the start; None for one episode per skill), ``mean_pairwise_final_distance`` (between the skills' mean
-    final positions) and ``final_spread`` (per skill, :func:`final_spread`).
+    visited state after the start; None for one episode per skill), ``mean_pairwise_final_distance``
+    (between the skills' mean final positions) and ``final_spread`` (per skill, :func:`final_spread`).
     """
     traces = rollout_skills(policy, make_env, list(range(num_skills)), episodes, seed, deterministic)
     feats, labels, eps = [], [], []

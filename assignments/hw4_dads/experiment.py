@@ -363,7 +363,7 @@ EXPERIMENTS = [
         DADSAntConfig,
         run_mujoco,
         "DADS on Ant-v5 with the x-y prior (D = 2, L = 100); smoke-sized by default (see the README)",
-        lecture_args=("--total-steps", "100000"),
+        # its lecture figure (100k steps, ten minutes of CPU) comes from `make reproduce`, not `make figures`
     ),
 ]
 
