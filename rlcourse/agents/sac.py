@@ -30,9 +30,11 @@ API in one screen::
 - Pure math lives in module-level functions (``tanh_gaussian_log_prob``, ``soft_q_target``,
   ``critic_loss``, ``actor_loss``, ``temperature_loss``) so they can be tested and reused alone.
 - Speed: the twin critics are one batched ensemble (:class:`EnsembleQ`: one forward and one
-  backward for both, one fused Adam step), the target critics move with one ``foreach`` lerp, and
-  the loop samples batches straight into preallocated tensors. Small networks are fastest on one
-  CPU thread: ``seed_everything(seed, torch_threads=1)``, which :func:`train` calls.
+  backward for both); the actor's and the critics' parameters each live in one flat buffer
+  (:class:`FlatAdam`), so zeroing their gradients, their Adam step and the Polyak step of the
+  target critics are one operation each; the loop samples batches straight into preallocated
+  tensors. Small networks are fastest on one CPU thread: ``seed_everything(seed, torch_threads=1)``,
+  which :func:`train` calls.
 - :func:`train` is the loop every continuous-control assignment uses (hw3 DIAYN and SMERL, hw4
   DADS, hw6 HER, hw7 DIVRS); what a variant changes comes in through :class:`SACHooks`.
 - Learned policies leave a process as plain data: :func:`actor_weights` gives the actor's weights
@@ -43,7 +45,7 @@ from __future__ import annotations
 
 import copy
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -362,10 +364,9 @@ class SACAgent:
         self._scale_t, self._bias_t = as_tensor(self.policy.scale), as_tensor(self.policy.bias)
         self.critic = EnsembleQ(obs_dim, act_dim, hidden)
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
-        self._critic_params = list(self.critic.parameters())
-        self._target_params = list(self.critic_target.parameters())
-        self.actor_opt = _adam(self.actor.parameters(), config.lr)
-        self.critic_opt = _adam(self._critic_params, config.lr)
+        self.actor_opt = FlatAdam(self.actor.parameters(), config.lr)
+        self.critic_opt = FlatAdam(self.critic.parameters(), config.lr)
+        self._target_flat = flatten_parameters(self.critic_target.parameters())
         self.log_alpha = torch.tensor(math.log(config.alpha))
         self.alpha_opt = ScalarAdam(config.alpha_lr) if config.learn_alpha else None
         self.target_entropy = float(-act_dim if config.target_entropy is None else config.target_entropy)
@@ -426,7 +427,7 @@ class SACAgent:
                 target = target.clamp(*cfg.target_bounds)
         q1, q2 = self.critic(obs_in, action)
         loss_q = critic_loss(q1, q2, target)
-        self.critic_opt.zero_grad(set_to_none=True)
+        self.critic_opt.zero_grad()
         loss_q.backward()
         self.critic_opt.step()
         info = {"critic_loss": loss_q.item(), "q_mean": q1.detach().mean().item(), "alpha": alpha}
@@ -436,7 +437,7 @@ class SACAgent:
             a, logp = sample_tanh_gaussian(*self.actor(obs))
             pq1, pq2 = self.critic(obs_in, a)
             loss_pi = actor_loss(logp, pq1, pq2, alpha)
-            self.actor_opt.zero_grad(set_to_none=True)
+            self.actor_opt.zero_grad()
             loss_pi.backward()
             self.actor_opt.step()
             self.critic.requires_grad_(True)
@@ -449,8 +450,8 @@ class SACAgent:
                 self.log_alpha.fill_(self.alpha_opt.step(float(self.log_alpha), grad))
                 info["alpha_loss"] = -float(self.log_alpha) * (mean_logp + self.target_entropy)
 
-        with torch.no_grad():  # Polyak step of both target critics at once
-            torch._foreach_lerp_(self._target_params, self._critic_params, cfg.tau)
+        with torch.no_grad():  # Polyak step of both target critics at once: one lerp of flat buffers
+            self._target_flat.lerp_(self.critic_opt.flat, cfg.tau)
         self.updates += 1
         return info
 
@@ -489,13 +490,54 @@ class ScalarAdam:
         return value - self.lr * m_hat / (math.sqrt(v_hat) + self.eps)
 
 
-def _adam(params, lr: float) -> torch.optim.Optimizer:
-    """Adam with the fastest CPU kernel available (fused, else foreach)."""
+def flatten_parameters(params: Iterable[nn.Parameter]) -> torch.Tensor:
+    """Move ``params`` into one flat float32 buffer and return it; each parameter becomes a view of it.
+
+    The values are unchanged. An elementwise step over all of them (an Adam step, a Polyak step)
+    is then one operation on one tensor instead of one per parameter.
+    """
     params = list(params)
-    try:
-        return torch.optim.Adam(params, lr=lr, fused=True)
-    except (RuntimeError, TypeError):
-        return torch.optim.Adam(params, lr=lr, foreach=True)
+    flat = torch.zeros(sum(p.numel() for p in params))
+    offset = 0
+    for p in params:
+        n = p.numel()
+        flat[offset:offset + n].copy_(p.detach().reshape(-1))  # fmt: skip
+        p.data = flat[offset:offset + n].view_as(p)  # fmt: skip
+        offset += n
+    return flat
+
+
+class FlatAdam:
+    """``torch.optim.Adam`` over parameters that live in one flat buffer, with flat gradients.
+
+    The parameters' values and gradients become views of two flat buffers (``flat``, ``grad``);
+    backward accumulates into the gradient views in place, ``zero_grad`` is one ``zero_``, and the
+    step is one fused Adam kernel on one tensor. Adam is elementwise, so this is the same update,
+    bit for bit, as the fused ``torch.optim.Adam`` on the parameters one by one, with a fraction of its
+    per-parameter overhead.
+    """
+
+    def __init__(self, params: Iterable[nn.Parameter], lr: float):
+        params = list(params)
+        self.flat = flatten_parameters(params)
+        self.grad = torch.zeros_like(self.flat)
+        offset = 0
+        for p in params:
+            n = p.numel()
+            p.grad = self.grad[offset:offset + n].view_as(p)  # fmt: skip
+            offset += n
+        self._param = nn.Parameter(self.flat, requires_grad=False)  # shares the buffer
+        self._param.grad = self.grad
+        try:
+            self.optimizer = torch.optim.Adam([self._param], lr=lr, fused=True)
+        except (RuntimeError, TypeError):  # no fused CPU kernel in this build
+            self.optimizer = torch.optim.Adam([self._param], lr=lr, foreach=True)
+
+    def zero_grad(self) -> None:
+        self.grad.zero_()
+
+    def step(self) -> None:
+        self.optimizer.step()
 
 
 def actor_weights(agent: SACAgent) -> dict[str, np.ndarray]:

@@ -13,6 +13,7 @@ from torch import distributions as D
 from rlcourse.agents.sac import (
     ActorPolicy,
     EnsembleQ,
+    FlatAdam,
     SACAgent,
     SACConfig,
     SACHooks,
@@ -207,6 +208,29 @@ def test_scalar_adam_equals_torch_adam():
         assert value == pytest.approx(float(p), rel=1e-6, abs=1e-7)
 
 
+def test_flat_adam_is_torch_adam_bit_for_bit():
+    """One flat buffer for values and gradients changes nothing in the update: Adam is elementwise."""
+    torch.manual_seed(0)
+    ours, ref = EnsembleQ(5, 2, (32, 32)), EnsembleQ(5, 2, (32, 32))
+    ref.load_state_dict(ours.state_dict())
+    flat = FlatAdam(ours.parameters(), lr=1e-2)
+    opt = torch.optim.Adam(ref.parameters(), lr=1e-2, fused=True)  # the same kernel, per parameter
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        obs, act = torch.as_tensor(rng.normal(size=(16, 5)), dtype=torch.float32), torch.rand(16, 2) * 2 - 1
+        for net, zero, step in ((ours, flat.zero_grad, flat.step), (ref, opt.zero_grad, opt.step)):
+            zero()
+            q1, q2 = net(obs, act)
+            (q1.square().mean() + (q2 - 1).square().mean()).backward()
+            step()
+    for (name, a), b in zip(ours.state_dict().items(), ref.state_dict().values()):
+        assert torch.equal(a, b), f"{name} differs from torch.optim.Adam's"
+    # the parameters stay views of the flat buffer, through load_state_dict too
+    ours.load_state_dict(ref.state_dict())
+    assert all(p.data_ptr() >= flat.flat.data_ptr() for p in ours.parameters())
+    assert torch.equal(flat.flat, torch.cat([p.detach().reshape(-1) for p in ref.parameters()]))
+
+
 def test_learned_alpha_follows_the_temperature_loss_gradient():
     seed_everything(0)
     agent = SACAgent(3, 1, SACConfig(hidden=(8,), alpha=0.5, alpha_lr=0.1))
@@ -261,8 +285,9 @@ def test_actor_weights_round_trip_and_strict_loading():
 
 
 def test_transition_replay_holds_episodes_for_episode_extras():
-    replay = TransitionReplay(10, 1, 1, {"ret": ()}, episode_extras=lambda ep: {"ret": np.full(len(ep["reward"]),
-                                                                                              ep["reward"].sum())})
+    replay = TransitionReplay(
+        10, 1, 1, {"ret": ()}, episode_extras=lambda ep: {"ret": np.full(len(ep["reward"]), ep["reward"].sum())}
+    )
     for r in (1.0, 2.0):
         replay.store(Step(1, np.zeros(1), np.zeros(1), r, np.zeros(1), False, {}, None))
     assert len(replay) == 0  # held back until the episode ends
@@ -289,8 +314,14 @@ def test_loop_hooks_extras_updates_and_evaluation():
     cfg = SACTrainConfig(env_id="rlcourse/PointMass-v0", episode_length=10, total_steps=60, learning_starts=20,
                          batch_size=8, updates_per_step=2, eval_every=30, log_every=20, hidden=(8,))  # fmt: skip
     out = train(cfg, hooks=hooks)
-    assert len(rec.batches) == 2 * 40 and set(rec.batches[0]) == {"obs", "action", "reward", "next_obs",
-                                                                  "terminated", "t"}
+    assert len(rec.batches) == 2 * 40 and set(rec.batches[0]) == {
+        "obs",
+        "action",
+        "reward",
+        "next_obs",
+        "terminated",
+        "t",
+    }
     b = rec.batches[-1]
     np.testing.assert_allclose(b["t"].numpy(), b["next_obs"][:, 0].numpy(), atol=1e-6)  # extras from the step's info
     assert out["curve"]["step"] == [30, 60] and out["curve"]["score"] == [1.0, 2.0] and out["eval"] == {"score": 2.0}
