@@ -51,7 +51,7 @@ bench: $(STAMP)  ## speed benchmarks (not tests)
 	$(PY) -m benchmarks
 
 reproduce: $(STAMP)  ## every assignment's headline result -> REPRODUCTION.md (QUICK=1: minutes, not an hour)
-	$(PY) -m benchmarks.reproduce $(if $(QUICK),--quick)
+	$(PY) -m benchmarks.reproduce $(if $(QUICK),--quick) --workers $(or $(WORKERS),0)
 
 clean-venv:  ## remove the virtual environment
 	rm -rf $(VENV)

@@ -18,9 +18,9 @@ import json
 import os
 import time
 import traceback
-from concurrent.futures import ProcessPoolExecutor, as_completed
-from multiprocessing import get_context
 from pathlib import Path
+
+from rlcourse.experiment import run_in_parallel
 
 REPO = Path(__file__).resolve().parent.parent
 FIGURES = REPO / "lectures" / "figures"
@@ -59,20 +59,20 @@ def run_one(hw: str, name: str, flags: tuple[str, ...]) -> float:
 def regenerate(hws: list[str], workers: int | None = None) -> dict[str, float | str]:
     """Run every lecture experiment of ``hws``; ``{"hw/name": seconds or the error}``."""
     jobs = sorted(lecture_experiments(hws), key=lambda j: -last_seconds(j[0], j[1]))
-    workers = max(1, workers or os.cpu_count() or 1)
     results: dict[str, float | str] = {}
     start = time.perf_counter()
-    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
-        futures = {pool.submit(run_one, *job): job for job in jobs}
-        for i, fut in enumerate(as_completed(futures), 1):
-            hw, name, flags = futures[fut]
-            key = f"{hw}/{name}"
-            try:
-                results[key] = fut.result()
-                status = f"{results[key]:.0f} s"
-            except Exception as exc:  # noqa: BLE001  (one broken figure must not stop the others)
-                results[key] = f"{type(exc).__name__}: {exc}"
-                status = "FAILED: " + "".join(traceback.format_exception_only(exc)).strip()
-            print(f"[{i}/{len(jobs)}] {key} {' '.join(flags)} -> lectures/figures/{key}: {status} "
-                  f"({time.perf_counter() - start:.0f} s in all)", flush=True)  # fmt: skip
+
+    def done(_: int, job: tuple, result: object) -> None:
+        hw, name, flags = job
+        key = f"{hw}/{name}"
+        if isinstance(result, BaseException):  # one broken figure must not stop the others
+            results[key] = f"{type(result).__name__}: {result}"
+            status = "FAILED: " + "".join(traceback.format_exception_only(result)).strip()
+        else:
+            results[key] = float(result)  # type: ignore[arg-type]
+            status = f"{results[key]:.0f} s"
+        print(f"[{len(results)}/{len(jobs)}] {key} {' '.join(flags)} -> lectures/figures/{key}: {status} "
+              f"({time.perf_counter() - start:.0f} s in all)", flush=True)  # fmt: skip
+
+    run_in_parallel(run_one, jobs, workers, done)
     return results

@@ -1,6 +1,7 @@
 """Reproduce every assignment's headline result with the reference solutions, in one command.
 
     python -m benchmarks.reproduce [--quick] [--out DIR] [--only hw3_diayn:pointmass,...] [--runs DIR]
+                                   [--force] [--workers N]
     make reproduce                      # the same, full size
 
 Each row of :data:`ROWS` runs one experiment of ``solutions/HW/experiment.py`` at its documented
@@ -11,6 +12,8 @@ reproduces, the paper's number or claim, ours, the wall-clock, and a link to the
 
 A re-run resumes: a row whose folder already holds a ``metrics.json`` made with the same flags is read
 back (``--force`` runs it again), so ``--runs lectures/figures`` reuses the lecture figures' runs.
+The rows run in ``--workers`` processes at once (default: one per core), each on one thread, the
+longest first; the table keeps the order of :data:`ROWS`.
 """
 
 from __future__ import annotations
@@ -27,7 +30,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from rlcourse.config import config_from_namespace
-from rlcourse.experiment import build_parser, run_experiment
+from rlcourse.experiment import build_parser, run_experiment, run_in_parallel
 from rlcourse.logger import to_jsonable
 
 REPO = Path(__file__).resolve().parent.parent
@@ -169,7 +172,13 @@ def previous_run(out: Path, config: object) -> dict | None:
     return metrics if same else None
 
 
-def table(results: list[tuple[Row, str, float, Path | None]], doc: Path, quick: bool) -> str:
+def table(
+    results: list[tuple[Row, str, float, Path | None]],
+    doc: Path,
+    quick: bool,
+    elapsed: float | None = None,
+    workers: int = 1,
+) -> str:
     """The REPRODUCTION.md text: one row per headline result."""
     lines = [
         "# Reproductions of the course's headline results",
@@ -190,8 +199,25 @@ def table(results: list[tuple[Row, str, float, Path | None]], doc: Path, quick: 
             f"| {row.hw} | `{row.experiment} {' '.join(row.quick_args if quick else row.args)}` | "
             f"{row.paper} | {row.reproduces} | {row.claim} | {ours} | {seconds / 60:.1f} min | {link} |"
         )
-    lines += ["", f"Total wall-clock: {total / 60:.1f} min."]
+    lines += ["", f"Sum of the rows' wall-clock: {total / 60:.1f} min."]
+    if elapsed is not None:
+        lines[-1] += f" The command took {elapsed / 60:.1f} min, {workers} row(s) at a time."
     return "\n".join(lines) + "\n"
+
+
+def _run_key(key: str, runs: Path, quick: bool, force: bool) -> tuple[dict, float, Path]:
+    """:func:`run_row` by the row's key (what a worker process is sent)."""
+    os.environ.setdefault("RLCOURSE_PROGRESS", "off")  # the parent shows one progress view for all rows
+    return run_row(next(r for r in ROWS if r.key == key), runs, quick, force)
+
+
+def last_seconds(row: Row, runs: Path) -> float:
+    """How long the row took when it last ran in ``runs`` (0 if it never did): longest rows start first."""
+    try:
+        out = runs / row.hw / (row.name or row.experiment)
+        return float(json.loads((out / "metrics.json").read_text()).get("wall_seconds", 0.0))
+    except (OSError, ValueError):
+        return 0.0
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -201,26 +227,47 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--runs", type=Path, default=REPO / "runs" / "reproduce", help="where the runs write their files")
     p.add_argument("--only", default=None, help="comma-separated rows, e.g. hw3_diayn:pointmass")
     p.add_argument("--force", action="store_true", help="run every row again, even one already run with its flags")
+    p.add_argument("--workers", type=int, default=0,
+                   help="rows at once, each in its own process on one thread (default 0: one per core)")  # fmt: skip
     args = p.parse_args(argv if argv is not None else [])
     rows = ROWS if not args.only else [r for r in ROWS if r.key in set(args.only.split(","))]
     os.environ.setdefault("RLCOURSE_PROGRESS", "plain")
-    results, figures = [], {}
+    results: dict[str, tuple[Row, str, float, Path | None]] = {}
     start = time.perf_counter()
-    for i, row in enumerate(rows, 1):
-        print(f"[{i}/{len(rows)}] {row.key} ... ({(time.perf_counter() - start) / 60:.1f} min so far)", flush=True)
+
+    def done(_: int, job: tuple, result: object) -> None:
+        row = next(r for r in rows if r.key == job[0])
         try:
-            metrics, seconds, out = run_row(row, args.runs, args.quick, args.force)
+            if isinstance(result, BaseException):
+                raise result
+            metrics, seconds, out = result  # type: ignore[misc]
             ours = row.ours(metrics)
         except Exception as exc:  # noqa: BLE001  (one broken row must not hide the others)
-            metrics, seconds, out, ours = {}, 0.0, None, f"failed: {type(exc).__name__}: {exc}"
-        print(f"      {ours} ({seconds / 60:.1f} min)", flush=True)
-        results.append((row, ours, seconds, out))
-        figures[row.key] = {"ours": ours, "seconds": seconds}
+            seconds, out, ours = 0.0, None, f"failed: {type(exc).__name__}: {exc}"
+        results[row.key] = (row, ours, seconds, out)
+        print(f"[{len(results)}/{len(rows)}] {row.key}: {ours} ({seconds / 60:.1f} min; "
+              f"{(time.perf_counter() - start) / 60:.1f} min so far)", flush=True)  # fmt: skip
+
+    jobs = [(r.key, args.runs, args.quick, args.force) for r in rows]
+    workers = max(1, min(args.workers or os.cpu_count() or 1, len(jobs)))
+    if workers == 1:  # in this process, with each run's own progress bar
+        for i, job in enumerate(jobs):
+            print(f"[{i + 1}/{len(rows)}] {job[0]} ...", flush=True)
+            try:
+                result: object = run_row(rows[i], args.runs, args.quick, args.force)
+            except Exception as exc:  # noqa: BLE001
+                result = exc
+            done(i, job, result)
+    else:
+        jobs.sort(key=lambda j: -last_seconds(next(r for r in rows if r.key == j[0]), args.runs))
+        print(f"{len(jobs)} rows in {workers} processes, longest first", flush=True)
+        run_in_parallel(_run_key, jobs, workers, done)
+    ordered = [results[r.key] for r in rows]  # the table keeps the order of ROWS
     doc = args.out / "REPRODUCTION.md"
     doc.parent.mkdir(parents=True, exist_ok=True)
-    doc.write_text(table(results, doc, args.quick))
+    doc.write_text(table(ordered, doc, args.quick, time.perf_counter() - start, workers))
     print(f"wrote {doc}")
-    return figures
+    return {key: {"ours": ours, "seconds": seconds} for key, (_, ours, seconds, _) in results.items()}
 
 
 if __name__ == "__main__":

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -60,6 +61,38 @@ def run_experiment(exp: Experiment, config: Any, out: Path) -> dict[str, Any]:
     metrics["config"] = dataclasses.asdict(config)
     write_metrics(out, metrics)
     return metrics
+
+
+def run_in_parallel(
+    fn: Callable[..., Any],
+    jobs: Sequence[tuple],
+    workers: int | None = None,
+    on_done: Callable[[int, tuple, Any], None] | None = None,
+) -> list[Any]:
+    """``fn(*job)`` for every job, in ``workers`` fresh processes (default: one per core).
+
+    Jobs start in the order given, so put the longest first. ``fn`` must be a module-level function
+    (the processes are spawned, not forked: nothing of this process's torch threads or state leaks
+    into them). Returns the results in the order of ``jobs``; a job that raised has its exception
+    in its place, so one broken run never stops the others. ``on_done(i, job, result)`` is called
+    in this process as each job finishes.
+    """
+    from concurrent.futures import ProcessPoolExecutor, as_completed  # noqa: PLC0415  (only the runners need it)
+    from multiprocessing import get_context  # noqa: PLC0415
+
+    workers = max(1, min(workers or os.cpu_count() or 1, len(jobs) or 1))
+    results: list[Any] = [None] * len(jobs)
+    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
+        futures = {pool.submit(fn, *job): i for i, job in enumerate(jobs)}
+        for fut in as_completed(futures):
+            i = futures[fut]
+            try:
+                results[i] = fut.result()
+            except Exception as exc:  # noqa: BLE001  (reported in its place)
+                results[i] = exc
+            if on_done is not None:
+                on_done(i, jobs[i], results[i])
+    return results
 
 
 def program_name() -> str | None:

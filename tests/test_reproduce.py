@@ -27,6 +27,17 @@ def test_quick_row_writes_the_table_and_resumes(tmp_path: Path) -> None:
     assert metrics.stat().st_mtime_ns != stamp, "--force did not run the row again"
 
 
+def test_rows_in_parallel_keep_the_table_order(tmp_path: Path) -> None:
+    rows = ["hw3_diayn:pointmass", ROW]  # both quick; run in two processes, the slower one first
+    out = reproduce.main(["--quick", "--only", ",".join(rows), "--runs", str(tmp_path / "runs"),
+                          "--out", str(tmp_path), "--workers", "2"])  # fmt: skip
+    assert all(not out[k]["ours"].startswith("failed") for k in rows), out
+    lines = [line for line in (tmp_path / "REPRODUCTION.md").read_text().splitlines() if line.startswith("| hw")]
+    firsts = [line.split(" | ")[1].split()[0] for line in lines]
+    assert firsts == ["`pointmass", "`bitflip_compare"], "the table must keep the order of ROWS"
+    assert "2 row(s) at a time" in (tmp_path / "REPRODUCTION.md").read_text()
+
+
 def test_every_row_names_an_experiment_and_parses() -> None:
     import importlib
 
