@@ -132,12 +132,13 @@ ROWS: list[Row] = [
                   f"{m['divrs_beats_diayn']['mi_value']} of {m['divrs_beats_diayn']['seeds']} seeds); skills "
                   f"staying put {m['skills_stay_put']['divrs']:.1f} vs {m['skills_stay_put']['diayn']:.1f} of 8",
         "occupancy.png"),
-    Row("hw7_divrs", "fwd_rev", ("--seed", "0"), ("--seeds", "1", "--total-steps", "3000"),
+    Row("hw7_divrs", "fwd_rev", ("--seed", "0", "--seeds", "10"), ("--seeds", "1", "--total-steps", "3000"),
         "Smith et al. 2022", "App. C, Fig. 7 (point mass, random starts)",
         "forward-MI skills reach one place from any start; reverse-MI skills split the plane into regions",
         lambda m: f"final spread per skill {m['final_spread']['forward']:.3f} (forward) vs "
                   f"{m['final_spread']['reverse']:.3f} (reverse); split skills {m['split_skills']['forward']:.1f} "
-                  f"vs {m['split_skills']['reverse']:.1f} of 8", "traces.png"),
+                  f"vs {m['split_skills']['reverse']:.1f} of 8 (mean of {m['config']['seeds']} seeds)", "traces.png",
+        "fwd_rev_10_seeds"),  # the lecture's figure (fwd_rev) has 3 seeds: make figures stays within 15 min
 ]
 # fmt: on
 
@@ -207,7 +208,7 @@ def table(
 
 def _run_key(key: str, runs: Path, quick: bool, force: bool) -> tuple[dict, float, Path]:
     """:func:`run_row` by the row's key (what a worker process is sent)."""
-    os.environ.setdefault("RLCOURSE_PROGRESS", "off")  # the parent shows one progress view for all rows
+    os.environ["RLCOURSE_PROGRESS"] = "off"  # the parent shows one progress view for all rows
     return run_row(next(r for r in ROWS if r.key == key), runs, quick, force)
 
 
