@@ -92,6 +92,16 @@ ROWS: list[Row] = [
         lambda m: f"held-out accuracy from x {m['skill_accuracy']:.2f} (random policy "
                   f"{m['random_policy_accuracy']:.2f}, chance 0.1); final-x spread {m['spread_ratio']:.1f}x "
                   f"a random policy's", "traces.png", "mujoco_cheetah"),
+    Row("hw3_diayn", "mujoco", ("--seed", "0", "--env-id", "rlcourse/Ant-v0", "--xy-prior", "--skills", "10",
+                                "--total-steps", "300000", "--episode-length", "200", "--learning-starts", "5000",
+                                "--hidden", "128", "128", "--updates-per-step", "0.5", "--eval-episodes", "4"),
+        ("--env-id", "rlcourse/Ant-v0", "--xy-prior", "--skills", "4", "--total-steps", "2000",
+         "--learning-starts", "1000", "--episode-length", "200"),
+        "Eysenbach et al. 2019", "Sec. 4.2 / App. (Ant, gear 30, x-y prior)",
+        "Ant skills that walk off in different directions, told apart from the x-y position",
+        lambda m: f"held-out accuracy from x-y {m['skill_accuracy']:.2f} (random policy "
+                  f"{m['random_policy_accuracy']:.2f}, chance 0.1); final x-y spread {m['spread_ratio']:.1f}x "
+                  f"a random policy's", "traces.png", "mujoco_ant"),
     Row("hw4_dads", "mujoco", ("--seed", "0", "--total-steps", "100000"), ("--total-steps", "2000"),
         "Sharma et al. 2020", "Sec. 6 (Ant skills under the x-y prior)",
         "Ant skills whose x-y motion the skill dynamics predicts (millions of steps in the paper)",
