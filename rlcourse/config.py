@@ -11,7 +11,8 @@ Every algorithm has one ``@dataclass`` config whose fields carry a docstring rig
 
 ``parse_config(Config, argv)`` builds ``--seed``, ``--lr`` (``--no-flag`` for booleans that
 default to true), with types taken from the annotations. A ``tuple[int, ...]`` field takes several
-values (``--hidden 64 64``); a ``dict[str, ...]`` field takes ``key=value`` pairs whose values are
+values (``--hidden 64 64``), and an optional one (``tuple[float, float] | None``) also ``none``
+(``--target-bounds none``); a ``dict[str, ...]`` field takes ``key=value`` pairs whose values are
 Python literals (``--env-kwargs size=10 start_noise=0.5``).
 """
 
@@ -86,9 +87,15 @@ def add_config_arguments(parser: argparse.ArgumentParser, cls: type, skip: tuple
             continue
         if origin in (tuple, list):
             inner = typing.get_args(typ)[0]
+
+            def convert_item(s: str, inner=inner, optional=optional):
+                return None if optional and s.lower() == "none" else inner(s)
+
+            none = "; 'none' for None" if optional else ""
             parser.add_argument(
-                flag, type=inner, nargs="+", default=default, dest=f.name, help=f"{help_} (default: {default})"
-            )
+                flag, type=convert_item, nargs="+", default=default, dest=f.name,
+                help=f"{help_} (default: {default}{none})",
+            )  # fmt: skip
             continue
         conv = typ if typ in (int, float, str) else str
 
@@ -117,7 +124,12 @@ def config_from_namespace(cls: type[T], ns: argparse.Namespace, **overrides: Any
     for k, v in values.items():
         if isinstance(v, list):
             kind = typing.get_origin(_base_type(hints[k])[0])
-            values[k] = dict(v) if kind is dict else tuple(v)
+            if v == [None]:  # an optional tuple given as 'none'
+                values[k] = None
+            elif None in v:
+                raise ValueError(f"--{k.replace('_', '-')}: 'none' must stand alone, got {v}")
+            else:
+                values[k] = dict(v) if kind is dict else tuple(v)
     return cls(**values)
 
 

@@ -43,6 +43,8 @@ class _Cfg:
     """hidden sizes"""
     alpha: float | None = None
     """temperature (None: learned)"""
+    bounds: tuple[float, float] | None = (-1.0, 0.0)
+    """target bounds (None: none)"""
 
 
 def test_config_fields_become_flags_with_their_docstrings():
@@ -50,6 +52,10 @@ def test_config_fields_become_flags_with_their_docstrings():
     cfg = parse_config(_Cfg, ["--lr", "0.5", "--no-use-target", "--hidden", "8", "8", "8", "--alpha", "0.2"])
     assert cfg == _Cfg(seed=0, lr=0.5, use_target=False, hidden=(8, 8, 8), alpha=0.2)
     assert parse_config(_Cfg, ["--alpha", "none"]).alpha is None
+    assert parse_config(_Cfg, ["--bounds", "-5", "0"]).bounds == (-5.0, 0.0)
+    assert parse_config(_Cfg, ["--bounds", "none"]).bounds is None  # an optional tuple can be switched off
+    with pytest.raises(ValueError, match="must stand alone"):
+        parse_config(_Cfg, ["--bounds", "none", "0"])
 
 
 def test_experiment_command_writes_metrics(tmp_path, capsys):
