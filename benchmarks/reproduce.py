@@ -131,7 +131,8 @@ ROWS: list[Row] = [
         ("--total-steps", "1000", "--eval-every", "500"),
         "Andrychowicz et al. 2017 (HER with an off-policy learner)", "Sec. 4 (sparse-reward reaching)",
         "SAC + HER learns sparse-reward goal reaching in a few thousand steps",
-        lambda m: f"success {m['success_rate']:.2f} at the end; 0.9 first at {m['steps_to_success_0.9']} steps",
+        lambda m: f"success {m['success_rate']:.2f} at the end; 0.9 first at "
+                  + (f"{m['steps_to_success_0.9']:,.0f} steps" if m["steps_to_success_0.9"] else "no evaluation"),
         "success.png"),
     Row("hw7_divrs", "shadowgrid", ("--seed", "0", "--learner", "sampled"),
         ("--seeds", "1", "--feature-steps", "51200", "--skill-steps", "20000"),
@@ -153,9 +154,9 @@ ROWS: list[Row] = [
 # fmt: on
 
 
-def run_row(row: Row, runs: Path, quick: bool, force: bool = False) -> tuple[dict, float, Path]:
+def run_row(row: Row, runs: Path, quick: bool, force: bool = False) -> tuple[dict, float, Path, bool]:
     """Run one row's experiment with the reference solution (or read back a finished run with the same
-    flags unless ``force``); returns (metrics, seconds, output folder)."""
+    flags unless ``force``); returns (metrics, seconds, output folder, whether it was read back)."""
     module = importlib.import_module(f"solutions.{row.hw}.experiment")
     exp = next(e for e in module.EXPERIMENTS if e.name == row.experiment)
     argv = [row.experiment, *(row.quick_args if quick else row.args)]
@@ -163,10 +164,10 @@ def run_row(row: Row, runs: Path, quick: bool, force: bool = False) -> tuple[dic
     out = runs / row.hw / (row.name or row.experiment)
     done = previous_run(out, config)
     if done is not None and not force:
-        return done, float(done.get("wall_seconds", 0.0)), out
+        return done, float(done.get("wall_seconds", 0.0)), out, True
     start = time.perf_counter()
     metrics = run_experiment(exp, config, out)
-    return metrics, time.perf_counter() - start, out
+    return metrics, time.perf_counter() - start, out, False
 
 
 def previous_run(out: Path, config: object) -> dict | None:
@@ -184,7 +185,7 @@ def previous_run(out: Path, config: object) -> dict | None:
 
 
 def table(
-    results: list[tuple[Row, str, float, Path | None]],
+    results: list[tuple[Row, str, float, Path | None, bool]],
     doc: Path,
     quick: bool,
     elapsed: float | None = None,
@@ -201,18 +202,23 @@ def table(
         "| assignment | experiment | paper | reproduces | the paper's claim | ours | wall-clock | figure |",
         "|---|---|---|---|---|---|---|---|",
     ]
-    total = 0.0
-    for row, ours, seconds, out in results:
+    total, read_back = 0.0, 0
+    for row, ours, seconds, out, old in results:
         total += seconds
+        read_back += old
         fig = out / row.figure if out is not None else None
         link = f"[{row.figure}]({os.path.relpath(fig, doc.parent)})" if fig is not None and fig.exists() else "—"
+        when = f"{seconds / 60:.1f} min" + (" (earlier run)" if old else "")
         lines.append(
             f"| {row.hw} | `{row.experiment} {' '.join(row.quick_args if quick else row.args)}` | "
-            f"{row.paper} | {row.reproduces} | {row.claim} | {ours} | {seconds / 60:.1f} min | {link} |"
+            f"{row.paper} | {row.reproduces} | {row.claim} | {ours} | {when} | {link} |"
         )
-    lines += ["", f"Sum of the rows' wall-clock: {total / 60:.1f} min."]
-    if elapsed is not None:
+    lines += ["", f"Sum of the rows' wall-clock: {total / 60:.1f} min, on {os.cpu_count()} cores."]
+    if elapsed is not None and read_back < len(results):
         lines[-1] += f" The command took {elapsed / 60:.1f} min, {workers} row(s) at a time."
+    if read_back:
+        lines += ["", f"{read_back} of {len(results)} rows (\"earlier run\") were read back from a run with the same "
+                  "flags, with that run's wall-clock (`--force` runs them again)."]  # fmt: skip
     return "\n".join(lines) + "\n"
 
 
@@ -251,11 +257,11 @@ def main(argv: list[str] | None = None) -> dict:
         try:
             if isinstance(result, BaseException):
                 raise result
-            metrics, seconds, out = result  # type: ignore[misc]
+            metrics, seconds, out, old = result  # type: ignore[misc]
             ours = row.ours(metrics)
         except Exception as exc:  # noqa: BLE001  (one broken row must not hide the others)
-            seconds, out, ours = 0.0, None, f"failed: {type(exc).__name__}: {exc}"
-        results[row.key] = (row, ours, seconds, out)
+            seconds, out, old, ours = 0.0, None, False, f"failed: {type(exc).__name__}: {exc}"
+        results[row.key] = (row, ours, seconds, out, old)
         print(f"[{len(results)}/{len(rows)}] {row.key}: {ours} ({seconds / 60:.1f} min; "
               f"{(time.perf_counter() - start) / 60:.1f} min so far)", flush=True)  # fmt: skip
 
@@ -278,7 +284,8 @@ def main(argv: list[str] | None = None) -> dict:
     doc.parent.mkdir(parents=True, exist_ok=True)
     doc.write_text(table(ordered, doc, args.quick, time.perf_counter() - start, workers))
     print(f"wrote {doc}")
-    return {key: {"ours": ours, "seconds": seconds} for key, (_, ours, seconds, _) in results.items()}
+    return {key: {"ours": ours, "seconds": seconds, "read_back": old} for key, (_, ours, seconds, _, old) in
+            results.items()}  # fmt: skip
 
 
 if __name__ == "__main__":

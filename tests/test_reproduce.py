@@ -23,6 +23,8 @@ def test_quick_row_writes_the_table_and_resumes(tmp_path: Path) -> None:
     second = reproduce.main(args)
     assert metrics.stat().st_mtime_ns == stamp, "a row already run with the same flags was run again"
     assert second[ROW]["ours"] == first[ROW]["ours"]
+    assert second[ROW]["read_back"] and not first[ROW]["read_back"]
+    assert "(earlier run)" in (tmp_path / "REPRODUCTION.md").read_text(), "a read-back row must say so"
     reproduce.main([*args, "--force"])
     assert metrics.stat().st_mtime_ns != stamp, "--force did not run the row again"
 
