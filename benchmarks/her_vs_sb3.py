@@ -11,7 +11,8 @@ Both are evaluated the same way every ``--eval-every`` steps: ``--eval-episodes`
 deterministic policy on the same fresh goals, success measured at the last step; evaluation time is
 excluded from training time. Reported per seed: the environment steps at which each first reaches
 90% success, the training wall-clock and CPU time until then, their ratios, and whether the course's
-success stays at or above 0.9 from then on and at the last step. The two learners of a seed run one
+success stays at or above 0.9 from then on and at the last step; where SB3 never reaches 90%, each
+ratio is bounded by the course's cost over SB3's whole run ("< x"). The two learners of a seed run one
 after the other in this process, so both see the same machine load (compare CPU time when it is busy).
 
     pip install -r benchmarks/requirements-sb3.txt
@@ -117,14 +118,35 @@ def compare(seed: int, steps: int, eval_every: int, eval_episodes: int) -> dict:
         "course_curve": rc["success"],
         "sb3_curve": sc["success"],
     }
+    # what SB3 spent in all when it never reached 0.9: the course's ratio is then below course / that
+    row["sb3_steps_total"] = sc["step"][-1] if sc["step"] else None
+    row["sb3_seconds_total"] = sc["train_seconds"][-1] if sc["train_seconds"] else None
+    row["sb3_cpu_total"] = sc["train_cpu_seconds"][-1] if sc["train_cpu_seconds"] else None
     for what in ("steps", "seconds", "cpu"):
         a, b = row[f"course_{what}_to_0.9"], row[f"sb3_{what}_to_0.9"]
         row[f"{what}_ratio"] = a / b if a is not None and b else None
+        total = row[f"sb3_{what}_total"]
+        row[f"{what}_ratio_below"] = a / total if a is not None and b is None and total else None
     return row
 
 
 def _fmt(x: float | None, spec: str) -> str:
     return "—" if x is None else format(x, spec)
+
+
+def _sb3(r: dict, what: str) -> str:
+    """SB3's steps or seconds to 0.9, or "> its total" when it never got there."""
+    if r[f"sb3_{what}_to_0.9"] is not None:
+        return format(r[f"sb3_{what}_to_0.9"], ".0f")
+    return "> " + _fmt(r.get(f"sb3_{what}_total"), ".0f")
+
+
+def _ratio(r: dict, what: str) -> str:
+    """The ratio, or an upper bound ("< x") when SB3 never reached 0.9 (``—`` when neither did)."""
+    if r.get(f"{what}_ratio") is not None:
+        return format(r[f"{what}_ratio"], ".2f")
+    below = r.get(f"{what}_ratio_below")
+    return "—" if below is None else f"< {below:.2f}"
 
 
 def table(rows: list[dict], eval_episodes: int) -> str:
@@ -136,10 +158,9 @@ def table(rows: list[dict], eval_episodes: int) -> str:
     ]
     for r in rows:
         lines.append(
-            f"| {r['seed']} | {_fmt(r['course_steps_to_0.9'], '.0f')} / {_fmt(r['sb3_steps_to_0.9'], '.0f')} "
-            f"| {_fmt(r['steps_ratio'], '.2f')} | {_fmt(r['course_seconds_to_0.9'], '.0f')} / "
-            f"{_fmt(r['sb3_seconds_to_0.9'], '.0f')} | {_fmt(r['seconds_ratio'], '.2f')} "
-            f"| {_fmt(r['cpu_ratio'], '.2f')} "
+            f"| {r['seed']} | {_fmt(r['course_steps_to_0.9'], '.0f')} / {_sb3(r, 'steps')} "
+            f"| {_ratio(r, 'steps')} | {_fmt(r['course_seconds_to_0.9'], '.0f')} / {_sb3(r, 'seconds')} "
+            f"| {_ratio(r, 'seconds')} | {_ratio(r, 'cpu')} "
             f"| {_fmt(r['course_min_success_after_0.9'], '.2f')} / {r['course_final_success']:.2f} |"
         )
     return "\n".join(lines) + "\n"
