@@ -44,6 +44,7 @@ API in one screen::
 from __future__ import annotations
 
 import copy
+import functools
 import math
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
@@ -124,6 +125,7 @@ class TanhGaussianActor(nn.Module):
         self.net = mlp(obs_dim, 2 * act_dim, hidden)
         self.log_std_min, self.log_std_max = log_std_min, log_std_max
         self.input_norm = RunningNorm(obs_dim) if normalize else None
+        self._linears = [m for m in self.net if isinstance(m, nn.Linear)]  # Linear, ReLU, ..., Linear
 
     def standardize(self, obs: torch.Tensor) -> torch.Tensor:
         """The inputs as the networks see them: standardised and clipped, or unchanged."""
@@ -133,7 +135,12 @@ class TanhGaussianActor(nn.Module):
 
     def forward(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """(mean, log_std), each (B, act_dim); log_std squashed smoothly into [min, max]."""
-        mean, raw = self.net(self.standardize(obs)).chunk(2, dim=-1)
+        # self.net's layers called directly: the same operations as self.net(x), without a module call each
+        x = self.standardize(obs)
+        for layer in self._linears[:-1]:
+            x = torch.relu_(F.linear(x, layer.weight, layer.bias))  # in place: the linear output is not needed again
+        last = self._linears[-1]
+        mean, raw = F.linear(x, last.weight, last.bias).chunk(2, dim=-1)
         log_std = self.log_std_min + 0.5 * (self.log_std_max - self.log_std_min) * (torch.tanh(raw) + 1)
         return mean, log_std
 
@@ -165,13 +172,16 @@ class EnsembleQ(nn.Module):
         dims = [obs_dim + act_dim, *hidden, 1]
         self.n = n
         self.layers = nn.ModuleList(EnsembleLinear(n, a, b) for a, b in zip(dims[:-1], dims[1:]))
+        self._layers = list(self.layers)  # a plain list: slicing an nn.ModuleList builds a new module
 
     def forward(self, obs: torch.Tensor, action: torch.Tensor) -> tuple[torch.Tensor, ...]:
         """(Q_1, Q_2), each (B,), for obs (B, obs_dim) and action (B, act_dim) in [-1, 1]."""
         x = torch.cat([obs, action], dim=-1).expand(self.n, -1, -1)
-        for layer in self.layers[:-1]:
-            x = torch.relu_(layer(x))  # in place: the batched matmul's output is not needed again
-        q = self.layers[-1](x).squeeze(-1)  # (n, B)
+        for layer in self._layers[:-1]:
+            # in place: the batched matmul's output is not needed again
+            x = torch.relu_(torch.baddbmm(layer.bias, x, layer.weight))
+        last = self._layers[-1]
+        q = torch.baddbmm(last.bias, x, last.weight).squeeze(-1)  # (n, B)
         return q.unbind(0)
 
 
@@ -366,6 +376,7 @@ class SACAgent:
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
         self.actor_opt = FlatAdam(self.actor.parameters(), config.lr)
         self.critic_opt = FlatAdam(self.critic.parameters(), config.lr)
+        self._critic_list = list(self.critic.parameters())
         self._target_flat = flatten_parameters(self.critic_target.parameters())
         self.log_alpha = torch.tensor(math.log(config.alpha))
         self.alpha_opt = ScalarAdam(config.alpha_lr) if config.learn_alpha else None
@@ -433,14 +444,16 @@ class SACAgent:
         info = {"critic_loss": loss_q.item(), "q_mean": q1.detach().mean().item(), "alpha": alpha}
 
         if self.updates % cfg.actor_every == 0:
-            self.critic.requires_grad_(False)  # the actor step must not move (or even differentiate) the critics
+            for p in self._critic_list:  # the actor step must not move (or even differentiate) the critics
+                p.requires_grad_(False)
             a, logp = sample_tanh_gaussian(*self.actor(obs))
             pq1, pq2 = self.critic(obs_in, a)
             loss_pi = actor_loss(logp, pq1, pq2, alpha)
             self.actor_opt.zero_grad()
             loss_pi.backward()
             self.actor_opt.step()
-            self.critic.requires_grad_(True)
+            for p in self._critic_list:
+                p.requires_grad_(True)
             info.update(actor_loss=loss_pi.item(), entropy=-logp.detach().mean().item())
             if self.alpha_opt is not None:
                 # temperature_loss is linear in log alpha: its gradient is -(E[log pi] + target_entropy),
@@ -508,16 +521,18 @@ def flatten_parameters(params: Iterable[nn.Parameter]) -> torch.Tensor:
 
 
 class FlatAdam:
-    """``torch.optim.Adam`` over parameters that live in one flat buffer, with flat gradients.
+    """Adam (Kingma & Ba, 2015) over parameters that live in one flat buffer, with flat gradients.
 
     The parameters' values and gradients become views of two flat buffers (``flat``, ``grad``);
     backward accumulates into the gradient views in place, ``zero_grad`` is one ``zero_``, and the
-    step is one fused Adam kernel on one tensor. Adam is elementwise, so this is the same update,
-    bit for bit, as the fused ``torch.optim.Adam`` on the parameters one by one, with a fraction of its
-    per-parameter overhead.
+    step is one call of PyTorch's fused Adam kernel on one tensor, the kernel ``torch.optim.Adam``
+    (``fused=True``) runs, without the optimizer's per-step bookkeeping. Adam is elementwise, so
+    this is the same update, bit for bit, as ``torch.optim.Adam(params, fused=True)`` on the
+    parameters one by one (a test checks it). Without the fused kernel it uses ``torch.optim.Adam``.
     """
 
-    def __init__(self, params: Iterable[nn.Parameter], lr: float):
+    def __init__(self, params: Iterable[nn.Parameter], lr: float, betas: tuple[float, float] = (0.9, 0.999),
+                 eps: float = 1e-8):  # fmt: skip
         params = list(params)
         self.flat = flatten_parameters(params)
         self.grad = torch.zeros_like(self.flat)
@@ -526,18 +541,39 @@ class FlatAdam:
             n = p.numel()
             p.grad = self.grad[offset:offset + n].view_as(p)  # fmt: skip
             offset += n
-        self._param = nn.Parameter(self.flat, requires_grad=False)  # shares the buffer
-        self._param.grad = self.grad
-        try:
-            self.optimizer = torch.optim.Adam([self._param], lr=lr, fused=True)
-        except (RuntimeError, TypeError):  # no fused CPU kernel in this build
-            self.optimizer = torch.optim.Adam([self._param], lr=lr, foreach=True)
+        self.lr, self.betas, self.eps = lr, betas, eps
+        self.exp_avg, self.exp_avg_sq = torch.zeros_like(self.flat), torch.zeros_like(self.flat)
+        self.steps = torch.zeros((), dtype=torch.float32)  # a tensor, as the fused kernel wants
+        self.optimizer: torch.optim.Optimizer | None = None
+        if not _has_fused_adam():
+            param = nn.Parameter(self.flat, requires_grad=False)  # shares the buffer
+            param.grad = self.grad
+            self.optimizer = torch.optim.Adam([param], lr=lr, betas=betas, eps=eps, foreach=True)
 
     def zero_grad(self) -> None:
         self.grad.zero_()
 
     def step(self) -> None:
-        self.optimizer.step()
+        if self.optimizer is not None:
+            self.optimizer.step()
+            return
+        self.steps += 1
+        torch._fused_adam_([self.flat], [self.grad], [self.exp_avg], [self.exp_avg_sq], [], [self.steps],
+                           amsgrad=False, lr=self.lr, beta1=self.betas[0], beta2=self.betas[1], weight_decay=0.0,
+                           eps=self.eps, maximize=False, grad_scale=None, found_inf=None)  # fmt: skip
+
+
+@functools.cache
+def _has_fused_adam() -> bool:
+    """Whether this PyTorch build runs the fused Adam kernel on CPU tensors."""
+    try:
+        x = torch.zeros(1)
+        torch._fused_adam_([x], [x.clone()], [x.clone()], [x.clone()], [], [torch.zeros(())], amsgrad=False, lr=0.0,
+                           beta1=0.9, beta2=0.999, weight_decay=0.0, eps=1e-8, maximize=False, grad_scale=None,
+                           found_inf=None)  # fmt: skip
+        return True
+    except (AttributeError, RuntimeError, TypeError, NotImplementedError):
+        return False
 
 
 def actor_weights(agent: SACAgent) -> dict[str, np.ndarray]:

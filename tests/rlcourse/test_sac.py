@@ -10,6 +10,7 @@ import pytest
 import torch
 from torch import distributions as D
 
+from rlcourse.agents import sac
 from rlcourse.agents.sac import (
     ActorPolicy,
     EnsembleQ,
@@ -208,13 +209,16 @@ def test_scalar_adam_equals_torch_adam():
         assert value == pytest.approx(float(p), rel=1e-6, abs=1e-7)
 
 
-def test_flat_adam_is_torch_adam_bit_for_bit():
+@pytest.mark.parametrize("fused", [True, False])
+def test_flat_adam_is_torch_adam_bit_for_bit(fused: bool, monkeypatch: pytest.MonkeyPatch):
     """One flat buffer for values and gradients changes nothing in the update: Adam is elementwise."""
+    if not fused:  # the fallback for a PyTorch build without the fused kernel
+        monkeypatch.setattr(sac, "_has_fused_adam", lambda: False)
     torch.manual_seed(0)
     ours, ref = EnsembleQ(5, 2, (32, 32)), EnsembleQ(5, 2, (32, 32))
     ref.load_state_dict(ours.state_dict())
     flat = FlatAdam(ours.parameters(), lr=1e-2)
-    opt = torch.optim.Adam(ref.parameters(), lr=1e-2, fused=True)  # the same kernel, per parameter
+    opt = torch.optim.Adam(ref.parameters(), lr=1e-2, fused=fused, foreach=not fused)  # the same kernel, per parameter
     rng = np.random.default_rng(0)
     for _ in range(5):
         obs, act = torch.as_tensor(rng.normal(size=(16, 5)), dtype=torch.float32), torch.rand(16, 2) * 2 - 1
