@@ -6,9 +6,10 @@ independent, so they run in ``workers`` processes (default: the cores), longest 
 ``wall_seconds`` of their last run), each on one thread; a failing experiment is reported at the
 end and the others still run. ``make figures`` calls this.
 
-The long MuJoCo runs (DIAYN on HalfCheetah, DADS on Ant) are rows of ``benchmarks/reproduce.py``
-instead: ``python -m benchmarks.reproduce --only hw3_diayn:mujoco_cheetah,hw4_dads:mujoco --runs
-lectures/figures`` regenerates their lecture figures.
+The long MuJoCo runs (DIAYN on HalfCheetah and on the Ant, DADS on the Ant) are rows of
+``benchmarks/reproduce.py`` instead: ``python -m benchmarks.reproduce --only
+hw3_diayn:mujoco_cheetah,hw3_diayn:mujoco_ant,hw4_dads:mujoco --runs lectures/figures`` regenerates
+their lecture figures (``make reproduce`` regenerates them with every other headline run).
 """
 
 from __future__ import annotations

@@ -62,6 +62,23 @@ class Row:
         return f"{self.hw}:{self.name or self.experiment}"
 
 
+def _diayn_mujoco_flags(env_id: str, steps: int) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """The documented and the quick flags of a DIAYN MuJoCo row (the runs of the hw3 README)."""
+    full = ("--seed", "0", "--env-id", env_id, "--xy-prior", "--skills", "10", "--total-steps", str(steps),
+            "--episode-length", "200", "--learning-starts", "5000", "--hidden", "128", "128",
+            "--updates-per-step", "0.5", "--eval-episodes", "4")  # fmt: skip
+    quick = ("--env-id", env_id, "--xy-prior", "--skills", "4", "--total-steps", "2000", "--learning-starts", "1000",
+             "--episode-length", "200")  # fmt: skip
+    return full, quick
+
+
+def _diayn_mujoco_ours(position: str) -> Callable[[dict], str]:
+    """What a DIAYN MuJoCo row reports: held-out accuracy and final spread, both from ``position``."""
+    return lambda m: (f"held-out accuracy from {position} {m['skill_accuracy']:.2f} (random policy "
+                      f"{m['random_policy_accuracy']:.2f}, chance 0.1); final {position} spread "
+                      f"{m['spread_ratio']:.1f}x a random policy's")  # fmt: skip
+
+
 # fmt: off
 ROWS: list[Row] = [
     Row("hw2_soft_q", "cartpole", ("--seed", "0"), ("--total-steps", "3000"),
@@ -82,26 +99,14 @@ ROWS: list[Row] = [
         "a meta-controller over DIAYN skills solves a sparse task that SAC from scratch does not",
         lambda m: f"success {m['meta_final_success']:.2f} (skills) vs {m['sac_final_success']:.2f} (SAC)",
         "hierarchy.png"),
-    Row("hw3_diayn", "mujoco", ("--seed", "0", "--env-id", "HalfCheetah-v5", "--xy-prior", "--skills", "10",
-                                "--total-steps", "100000", "--episode-length", "200", "--learning-starts", "5000",
-                                "--hidden", "128", "128", "--updates-per-step", "0.5", "--eval-episodes", "4"),
-        ("--env-id", "HalfCheetah-v5", "--xy-prior", "--skills", "4", "--total-steps", "2000",
-         "--learning-starts", "1000", "--episode-length", "200"),
+    Row("hw3_diayn", "mujoco", *_diayn_mujoco_flags("HalfCheetah-v5", 100_000),
         "Eysenbach et al. 2019", "Fig. 3 / Sec. 4.2 (locomotion skills, x-y prior)",
         "skills that run forwards, backwards and at different speeds, told apart from the x position",
-        lambda m: f"held-out accuracy from x {m['skill_accuracy']:.2f} (random policy "
-                  f"{m['random_policy_accuracy']:.2f}, chance 0.1); final-x spread {m['spread_ratio']:.1f}x "
-                  f"a random policy's", "traces.png", "mujoco_cheetah"),
-    Row("hw3_diayn", "mujoco", ("--seed", "0", "--env-id", "rlcourse/Ant-v0", "--xy-prior", "--skills", "10",
-                                "--total-steps", "300000", "--episode-length", "200", "--learning-starts", "5000",
-                                "--hidden", "128", "128", "--updates-per-step", "0.5", "--eval-episodes", "4"),
-        ("--env-id", "rlcourse/Ant-v0", "--xy-prior", "--skills", "4", "--total-steps", "2000",
-         "--learning-starts", "1000", "--episode-length", "200"),
+        _diayn_mujoco_ours("x"), "traces.png", "mujoco_cheetah"),
+    Row("hw3_diayn", "mujoco", *_diayn_mujoco_flags("rlcourse/Ant-v0", 300_000),
         "Eysenbach et al. 2019", "Sec. 4.2 / App. (Ant, gear 30, x-y prior)",
         "Ant skills that walk off in different directions, told apart from the x-y position",
-        lambda m: f"held-out accuracy from x-y {m['skill_accuracy']:.2f} (random policy "
-                  f"{m['random_policy_accuracy']:.2f}, chance 0.1); final x-y spread {m['spread_ratio']:.1f}x "
-                  f"a random policy's", "traces.png", "mujoco_ant"),
+        _diayn_mujoco_ours("x-y"), "traces.png", "mujoco_ant"),
     Row("hw4_dads", "mujoco", ("--seed", "0", "--total-steps", "100000"), ("--total-steps", "2000"),
         "Sharma et al. 2020", "Sec. 6 (Ant skills under the x-y prior)",
         "Ant skills whose x-y motion the skill dynamics predicts (millions of steps in the paper)",

@@ -363,7 +363,7 @@ EXPERIMENTS = [
         DADSAntConfig,
         run_mujoco,
         "DADS on Ant-v5 with the x-y prior (D = 2, L = 100); smoke-sized by default (see the README)",
-        # its lecture figure (100k steps, ten minutes of CPU) comes from `make reproduce`, not `make figures`
+        # its lecture figure (100k steps, about 8.5 CPU-minutes) comes from `make reproduce`, not `make figures`
     ),
 ]
 

@@ -376,7 +376,6 @@ class SACAgent:
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
         self.actor_opt = FlatAdam(self.actor.parameters(), config.lr)
         self.critic_opt = FlatAdam(self.critic.parameters(), config.lr)
-        self._critic_list = list(self.critic.parameters())
         self._target_flat = flatten_parameters(self.critic_target.parameters())
         self.log_alpha = torch.tensor(math.log(config.alpha))
         self.alpha_opt = ScalarAdam(config.alpha_lr) if config.learn_alpha else None
@@ -444,7 +443,7 @@ class SACAgent:
         info = {"critic_loss": loss_q.item(), "q_mean": q1.detach().mean().item(), "alpha": alpha}
 
         if self.updates % cfg.actor_every == 0:
-            for p in self._critic_list:  # the actor step must not move (or even differentiate) the critics
+            for p in self.critic_opt.params:  # the actor step must not move (or even differentiate) the critics
                 p.requires_grad_(False)
             a, logp = sample_tanh_gaussian(*self.actor(obs))
             pq1, pq2 = self.critic(obs_in, a)
@@ -452,7 +451,7 @@ class SACAgent:
             self.actor_opt.zero_grad()
             loss_pi.backward()
             self.actor_opt.step()
-            for p in self._critic_list:
+            for p in self.critic_opt.params:
                 p.requires_grad_(True)
             info.update(actor_loss=loss_pi.item(), entropy=-logp.detach().mean().item())
             if self.alpha_opt is not None:
@@ -536,10 +535,11 @@ class FlatAdam:
         params = list(params)
         self.flat = flatten_parameters(params)
         self.grad = torch.zeros_like(self.flat)
-        offset = 0
+        self.params, self._grads, offset = params, [], 0
         for p in params:
             n = p.numel()
-            p.grad = self.grad[offset:offset + n].view_as(p)  # fmt: skip
+            self._grads.append(self.grad[offset:offset + n].view_as(p))  # fmt: skip
+            p.grad = self._grads[-1]
             offset += n
         self.lr, self.betas, self.eps = lr, betas, eps
         self.exp_avg, self.exp_avg_sq = torch.zeros_like(self.flat), torch.zeros_like(self.flat)
@@ -552,6 +552,9 @@ class FlatAdam:
 
     def zero_grad(self) -> None:
         self.grad.zero_()
+        for p, g in zip(self.params, self._grads):
+            if p.grad is not g:  # something set it to None (module.zero_grad()) or replaced it: re-attach the view
+                p.grad = g
 
     def step(self) -> None:
         if self.optimizer is not None:

@@ -229,6 +229,12 @@ def test_flat_adam_is_torch_adam_bit_for_bit(fused: bool, monkeypatch: pytest.Mo
             step()
     for (name, a), b in zip(ours.state_dict().items(), ref.state_dict().values()):
         assert torch.equal(a, b), f"{name} differs from torch.optim.Adam's"
+    # a module's own zero_grad() drops the gradient views; the next FlatAdam.zero_grad re-attaches them
+    ours.zero_grad()
+    flat.zero_grad()
+    q1, _ = ours(obs, act)
+    q1.sum().backward()
+    assert flat.grad.abs().sum() > 0, "the gradient did not reach the flat buffer after module.zero_grad()"
     # the parameters stay views of the flat buffer, through load_state_dict too
     ours.load_state_dict(ref.state_dict())
     assert all(p.data_ptr() >= flat.flat.data_ptr() for p in ours.parameters())
