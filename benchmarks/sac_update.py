@@ -7,6 +7,10 @@ Polyak step of the target critics. Each learner runs interleaved rounds (A, B, C
 a load on the machine hits all three alike; the figure is the median over rounds of the mean time
 per update within a round. Everything runs on one CPU thread.
 
+A fourth column is a lower bound rather than a learner: the update's hidden-to-hidden matrix
+products alone, the float32 work that every one of these SACs has to do, timed on operands that
+stay in cache. The distance from it to a learner's time is that learner's overhead.
+
     python -m benchmarks.sac_update [--hidden 256 256] [--obs-dim 16] [--act-dim 2] [--batch 256]
     pip install -r benchmarks/requirements-sb3.txt   # for the Stable-Baselines3 column
 
@@ -196,11 +200,51 @@ def make_sb3(obs_dim: int, act_dim: int, hidden: tuple[int, ...], batch: int, ca
     return run
 
 
+def hidden_products(hidden: tuple[int, ...], batch: int, ensemble: int = 2) -> list[tuple[tuple[int, ...], ...]]:
+    """Operand shapes of the hidden-to-hidden matrix products in one update of the course's SAC.
+
+    For each pair of consecutive hidden layers (a, b): the critic ensemble multiplies
+    (ensemble, batch, a) by (ensemble, a, b) three times forward (target, critic step, actor step),
+    once for its weight gradient and twice for its input gradient (critic step, and the actor step's
+    gradient through the critics to the action); the actor multiplies (batch, a) by (a, b) twice
+    forward (next and current observations), once for its weight gradient and once for its input
+    gradient. Every SAC learner here does these products (SB3 and the CleanRL style with one critic
+    at a time); the input and output layers, with an inner or outer size of the observation, the
+    action or 1, are left out.
+    """
+    e, n = ensemble, batch
+    shapes: list[tuple[tuple[int, ...], ...]] = []
+    for a, b in zip(hidden[:-1], hidden[1:]):
+        shapes += [((e, n, a), (e, a, b))] * 3 + [((e, a, n), (e, n, b))] + [((e, n, b), (e, b, a))] * 2
+        shapes += [((n, a), (a, b))] * 2 + [((a, n), (n, b)), ((n, b), (b, a))]
+    return shapes
+
+
+def make_hidden_products(obs_dim: int, act_dim: int, hidden: tuple[int, ...], batch: int, capacity: int):
+    """A lower bound, not a learner: one "update" is only :func:`hidden_products`, on contiguous
+    operands that stay in cache, into preallocated outputs. No SAC on these networks, in any
+    framework, can cost less per update on this machine with this BLAS at float32 on one thread."""
+    gen = torch.Generator().manual_seed(0)
+    ops = []
+    for sa, sb in hidden_products(hidden, batch):
+        x, y = torch.randn(sa, generator=gen), torch.randn(sb, generator=gen)
+        out = torch.empty(*sa[:-1], sb[-1])
+        ops.append((torch.bmm if len(sa) == 3 else torch.mm, x, y, out))
+
+    def run(n: int) -> None:
+        for _ in range(n):
+            for mm, x, y, out in ops:
+                mm(x, y, out=out)
+
+    return run
+
+
 def measure(hidden: tuple[int, ...], obs_dim: int, act_dim: int, batch: int, rounds: int = 7,
             per_round: int = 100, capacity: int = 20_000) -> dict:  # fmt: skip
     """Median milliseconds per update of each learner, interleaved rounds, one thread."""
     torch.set_num_threads(1)
-    makers = {"course": make_course, "cleanrl_style": make_cleanrl, "sb3": make_sb3}
+    makers = {"course": make_course, "cleanrl_style": make_cleanrl, "sb3": make_sb3,
+              "hidden_products": make_hidden_products}  # fmt: skip
     runs, skipped = {}, {}
     for name, make in makers.items():
         try:
@@ -216,10 +260,12 @@ def measure(hidden: tuple[int, ...], obs_dim: int, act_dim: int, batch: int, rou
             run(per_round)
             times[name].append((time.perf_counter() - t) / per_round * 1e3)
     ms = {name: statistics.median(v) for name, v in times.items()}
+    floor = ms.pop("hidden_products")
     out = {"hidden": list(hidden), "obs_dim": obs_dim, "act_dim": act_dim, "batch": batch,
-           "ms_per_update": ms, "skipped": skipped}  # fmt: skip
+           "ms_per_update": ms, "hidden_products_ms": floor, "skipped": skipped}  # fmt: skip
     if "sb3" in ms:
         out["course_vs_sb3"] = ms["course"] / ms["sb3"]
+        out["hidden_products_vs_sb3"] = floor / ms["sb3"]
     if "cleanrl_style" in ms:
         out["course_vs_cleanrl_style"] = ms["course"] / ms["cleanrl_style"]
     return out
@@ -240,6 +286,9 @@ def main(argv: list[str] | None = None) -> dict:
         cols = ", ".join(f"{k} {v:.2f} ms" for k, v in ms.items())
         ratio = f"; course/SB3 = {r['course_vs_sb3']:.2f}" if "course_vs_sb3" in r else ""
         print(f"hidden {tuple(r['hidden'])}, batch {r['batch']}: {cols}{ratio}", flush=True)
+        floor = f" ({r['hidden_products_vs_sb3']:.2f} of SB3's update)" if "hidden_products_vs_sb3" in r else ""
+        print(f"  its hidden-to-hidden matrix products alone, in cache: {r['hidden_products_ms']:.2f} ms{floor}",
+              flush=True)  # fmt: skip
     return {"results": results}
 
 

@@ -16,6 +16,23 @@ def test_sac_update_times_every_learner_it_has() -> None:
     assert {"course", "cleanrl_style"} <= set(out["ms_per_update"])
     assert all(ms > 0 for ms in out["ms_per_update"].values())
     assert ("sb3" in out["ms_per_update"]) != ("sb3" in out["skipped"]), "SB3 is either timed or said skipped"
+    assert "hidden_products" not in out["ms_per_update"], "the lower bound is not a learner"
+
+
+def test_hidden_products_are_the_updates_hidden_to_hidden_flops() -> None:
+    # per pair of hidden layers: the critic ensemble's 3 forward, 1 weight-gradient and 2 input-gradient
+    # products, the actor's 2 forward, 1 weight-gradient and 1 input-gradient product
+    shapes = sac_update.hidden_products((256, 128), batch=64)
+    assert len(shapes) == 10
+    flops = sum(2 * torch.empty(a).numel() * b[-1] for a, b in shapes)
+    assert flops == 2 * 64 * 256 * 128 * (6 * 2 + 4)  # each product is 2 * batch * a * b per network
+    assert sac_update.hidden_products((64,), batch=64) == []  # one hidden layer: no hidden-to-hidden product
+    threads = torch.get_num_threads()
+    try:
+        out = sac_update.measure((8, 8), obs_dim=3, act_dim=1, batch=16, rounds=1, per_round=2, capacity=64)
+    finally:
+        torch.set_num_threads(threads)
+    assert out["hidden_products_ms"] > 0
 
 
 def _row(seed: int, sb3_steps: float | None) -> dict:
