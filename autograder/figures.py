@@ -15,13 +15,12 @@ their lecture figures (``make reproduce`` regenerates them with every other head
 from __future__ import annotations
 
 import importlib
-import json
 import os
 import time
 import traceback
 from pathlib import Path
 
-from rlcourse.experiment import run_in_parallel
+from rlcourse.experiment import last_wall_seconds, run_in_parallel
 
 REPO = Path(__file__).resolve().parent.parent
 FIGURES = REPO / "lectures" / "figures"
@@ -38,10 +37,7 @@ def lecture_experiments(hws: list[str]) -> list[tuple[str, str, tuple[str, ...]]
 
 def last_seconds(hw: str, name: str) -> float:
     """How long this figure took last time (0 if it never ran)."""
-    try:
-        return float(json.loads((FIGURES / hw / name / "metrics.json").read_text()).get("wall_seconds", 0))
-    except (OSError, ValueError):
-        return 0.0
+    return last_wall_seconds(FIGURES / hw / name)
 
 
 def run_one(hw: str, name: str, flags: tuple[str, ...]) -> float:

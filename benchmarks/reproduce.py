@@ -30,7 +30,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from rlcourse.config import config_from_namespace
-from rlcourse.experiment import build_parser, run_experiment, run_in_parallel
+from rlcourse.experiment import build_parser, last_wall_seconds, run_experiment, run_in_parallel
 from rlcourse.logger import to_jsonable
 
 REPO = Path(__file__).resolve().parent.parent
@@ -234,12 +234,10 @@ def _run_key(key: str, runs: Path, quick: bool, force: bool) -> tuple[dict, floa
 
 
 def last_seconds(row: Row, runs: Path) -> float:
-    """How long the row took when it last ran in ``runs`` (0 if it never did): longest rows start first."""
-    try:
-        out = runs / row.hw / (row.name or row.experiment)
-        return float(json.loads((out / "metrics.json").read_text()).get("wall_seconds", 0.0))
-    except (OSError, ValueError):
-        return 0.0
+    """How long the row took when it last ran in ``runs``, else in the committed lecture figures (0 if
+    neither has it): the longest rows start first, in a fresh ``--runs`` folder too."""
+    folder = Path(row.hw) / (row.name or row.experiment)
+    return last_wall_seconds(runs / folder) or last_wall_seconds(REPO / "lectures" / "figures" / folder)
 
 
 def main(argv: list[str] | None = None) -> dict:

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import os
 import sys
 import time
@@ -61,6 +62,34 @@ def run_experiment(exp: Experiment, config: Any, out: Path) -> dict[str, Any]:
     metrics["config"] = dataclasses.asdict(config)
     write_metrics(out, metrics)
     return metrics
+
+
+def parallel_map(fn: Callable[..., Any], jobs: Sequence[tuple], workers: int) -> list[Any]:
+    """``[fn(*job) for job in jobs]``, in up to ``workers`` processes when there are two or more of each.
+
+    Inside one experiment (its seeds, its agents): the results come back in the order of ``jobs``,
+    and a job that raises raises here. The processes are forked where the platform can (they start
+    at once, with the modules already imported) and spawned elsewhere; ``fn`` must be a
+    module-level function. For independent runs that must not stop each other, use
+    :func:`run_in_parallel`.
+    """
+    if workers <= 1 or len(jobs) <= 1:
+        return [fn(*job) for job in jobs]
+    import multiprocessing  # noqa: PLC0415  (only parallel runs need it)
+    from concurrent.futures import ProcessPoolExecutor  # noqa: PLC0415
+
+    ctx = multiprocessing.get_context("fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn")
+    with ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=ctx) as pool:
+        return list(pool.map(fn, *zip(*jobs)))
+
+
+def last_wall_seconds(folder: Path) -> float:
+    """``wall_seconds`` of the run whose ``metrics.json`` is in ``folder`` (0 if there is none):
+    how the runners put the longest runs first."""
+    try:
+        return float(json.loads((Path(folder) / "metrics.json").read_text()).get("wall_seconds", 0.0))
+    except (OSError, ValueError, AttributeError):
+        return 0.0
 
 
 def run_in_parallel(

@@ -32,9 +32,7 @@ Everything in this file is given.
 
 from __future__ import annotations
 
-import multiprocessing
 import time
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
@@ -45,6 +43,7 @@ from torch import nn
 from rlcourse.agents import sac
 from rlcourse.agents.sac import SACTrainConfig
 from rlcourse.envs.ant import GOAL_RADIUS, make_ant
+from rlcourse.experiment import parallel_map
 from rlcourse.logger import progress
 from rlcourse.seeding import seed_env, seed_everything
 from rlcourse.skills import make_skill_env, rollout_skills
@@ -438,12 +437,7 @@ def train(config: AntConfig) -> dict:
     seconds["features"] = time.perf_counter() - start
     states = data["next_obs"][rng.permutation(len(data["next_obs"]))[:20_000]]
     jobs = [(config, m, feats, states) for m in config.methods]
-    if config.workers > 1 and len(jobs) > 1:
-        ctx = multiprocessing.get_context("fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn")
-        with ProcessPoolExecutor(max_workers=config.workers, mp_context=ctx) as pool:
-            results = dict(pool.map(_method_job, jobs))
-    else:
-        results = dict(_method_job(j) for j in jobs)
+    results = dict(parallel_map(_method_job, [(j,) for j in jobs], config.workers))
     for m, r in results.items():
         seconds[m] = r["wall_seconds"]
     return {"features": feats, "coverage": states, "coverage_xy": data["next_obs"][:, :2], "results": results,

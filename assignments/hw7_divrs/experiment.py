@@ -14,9 +14,7 @@
 
 from __future__ import annotations
 
-import multiprocessing
 import time
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -33,7 +31,7 @@ from rlcourse.envs.shadow_grid import (
     state_table,
     transition_table,
 )
-from rlcourse.experiment import Experiment, main
+from rlcourse.experiment import Experiment, main, parallel_map
 from rlcourse.plotting import plot_traces, plt, savefig
 
 from . import ant, continuous, features, information
@@ -234,12 +232,7 @@ def run_shadowgrid(config: ShadowGridConfig, out: Path) -> dict:
         raise ValueError(f"learner must be exact or sampled, got {config.learner!r}")
     seeds = [config.seed + i for i in range(config.seeds)]
     start = time.perf_counter()
-    if config.workers > 1 and len(seeds) > 1:
-        ctx = multiprocessing.get_context("fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn")
-        with ProcessPoolExecutor(max_workers=config.workers, mp_context=ctx) as pool:
-            rows = list(pool.map(_one_seed, [config] * len(seeds), seeds))
-    else:
-        rows = [_one_seed(config, s) for s in seeds]
+    rows = parallel_map(_one_seed, [(config, s) for s in seeds], config.workers)
     metrics = summarise(rows)
     metrics["wall_seconds_all_seeds"] = time.perf_counter() - start
 
@@ -307,12 +300,7 @@ def run_fwd_rev(config: FwdRevConfig, out: Path) -> dict:
         raise ValueError(f"objective must be both, reverse or forward, got {config.objective!r}")
     jobs = [(config.seed + i, o) for i in range(config.seeds) for o in objectives]
     start = time.perf_counter()
-    if config.workers > 1 and len(jobs) > 1:
-        ctx = multiprocessing.get_context("fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn")
-        with ProcessPoolExecutor(max_workers=config.workers, mp_context=ctx) as pool:
-            rows = list(pool.map(_fwd_rev_one, [config] * len(jobs), *zip(*jobs)))
-    else:
-        rows = [_fwd_rev_one(config, s, o) for s, o in jobs]
+    rows = parallel_map(_fwd_rev_one, [(config, s, o) for s, o in jobs], config.workers)
     by = {o: [r for r in rows if r["objective"] == o] for o in objectives}
     keys = ("final_spread", "skill_accuracy", "split_skills", "mean_pairwise_final_distance")
     metrics: dict = {key: {o: float(np.mean([r[key] for r in by[o]])) for o in objectives} for key in keys}

@@ -12,9 +12,7 @@ parallel processes (``--workers``).
 from __future__ import annotations
 
 import dataclasses
-import multiprocessing
 import time
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -28,7 +26,7 @@ from rlcourse.envs.four_rooms import (
     WALLS,
     FourRoomsRunConfig,
 )
-from rlcourse.experiment import Experiment, main
+from rlcourse.experiment import Experiment, main, parallel_map
 from rlcourse.logger import RunLog
 from rlcourse.plotting import mean_and_stderr, plt, savefig
 
@@ -168,13 +166,7 @@ def _plot_terminations(termination: np.ndarray, out: Path) -> None:
 def run_fourrooms(config: FourRoomsConfig, out: Path) -> dict:
     """All three agents on ``config.runs`` runs; learning curves, termination maps and summaries."""
     start = time.perf_counter()
-    if config.workers > 1:
-        ctx = multiprocessing.get_context("fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn")
-        with ProcessPoolExecutor(max_workers=min(config.workers, len(AGENTS)), mp_context=ctx) as pool:
-            futures = {agent: pool.submit(_train, agent, config) for agent in AGENTS}
-            results = {agent: f.result() for agent, f in futures.items()}
-    else:
-        results = {agent: _train(agent, config) for agent in AGENTS}
+    results = dict(zip(AGENTS, parallel_map(_train, [(agent, config) for agent in AGENTS], config.workers)))
     wall = time.perf_counter() - start
     out.mkdir(parents=True, exist_ok=True)
     _plot_curves(results, config, out)

@@ -136,3 +136,20 @@ def test_run_log_excludes_paused_time_and_keeps_one_shape():
     assert np.isnan(d["curve"]["extra"][0]) and d["curve"]["extra"][1] == 3.0
     assert d["eval_seconds"] >= 0.05 and d["train_seconds"] < d["eval_seconds"]
     assert {"curve", "train_seconds", "train_cpu_seconds", "eval_seconds"} == set(d)
+
+
+def _square_or_fail(x: int) -> int:
+    if x < 0:
+        raise ValueError(f"negative: {x}")
+    return x * x
+
+
+def test_parallel_map_keeps_the_order_and_raises_a_jobs_error() -> None:
+    from rlcourse.experiment import parallel_map
+
+    jobs = [(x,) for x in range(5)]
+    assert parallel_map(_square_or_fail, jobs, workers=2) == [0, 1, 4, 9, 16]
+    assert parallel_map(_square_or_fail, jobs, workers=1) == [0, 1, 4, 9, 16]
+    assert parallel_map(_square_or_fail, [], workers=2) == []
+    with pytest.raises(ValueError, match="negative: -1"):
+        parallel_map(_square_or_fail, [(2,), (-1,)], workers=2)

@@ -324,14 +324,8 @@ def test_loop_hooks_extras_updates_and_evaluation():
     cfg = SACTrainConfig(env_id="rlcourse/PointMass-v0", episode_length=10, total_steps=60, learning_starts=20,
                          batch_size=8, updates_per_step=2, eval_every=30, log_every=20, hidden=(8,))  # fmt: skip
     out = train(cfg, hooks=hooks)
-    assert len(rec.batches) == 2 * 40 and set(rec.batches[0]) == {
-        "obs",
-        "action",
-        "reward",
-        "next_obs",
-        "terminated",
-        "t",
-    }
+    assert len(rec.batches) == 2 * 40
+    assert set(rec.batches[0]) == {"obs", "action", "reward", "next_obs", "terminated", "t"}
     b = rec.batches[-1]
     np.testing.assert_allclose(b["t"].numpy(), b["next_obs"][:, 0].numpy(), atol=1e-6)  # extras from the step's info
     assert out["curve"]["step"] == [30, 60] and out["curve"]["score"] == [1.0, 2.0] and out["eval"] == {"score": 2.0}
