@@ -13,7 +13,7 @@ reproduces, the paper's number or claim, ours, the wall-clock, and a link to the
 A re-run resumes: a row whose folder already holds a ``metrics.json`` made with the same flags is read
 back (``--force`` runs it again), so ``--runs lectures/figures`` reuses the lecture figures' runs.
 The rows run in ``--workers`` processes at once (default: one per core), each on one thread, the
-longest first; the table keeps the order of :data:`ROWS`.
+longest first (by their last run in ``--runs``); the table keeps the order of :data:`ROWS`.
 """
 
 from __future__ import annotations
@@ -234,10 +234,13 @@ def _run_key(key: str, runs: Path, quick: bool, force: bool) -> tuple[dict, floa
 
 
 def last_seconds(row: Row, runs: Path) -> float:
-    """How long the row took when it last ran in ``runs``, else in the committed lecture figures (0 if
-    neither has it): the longest rows start first, in a fresh ``--runs`` folder too."""
-    folder = Path(row.hw) / (row.name or row.experiment)
-    return last_wall_seconds(runs / folder) or last_wall_seconds(REPO / "lectures" / "figures" / folder)
+    """How long the row took when it last ran in ``runs`` (0 if it never did): longest rows start first.
+
+    A fresh ``--runs`` folder keeps the order of :data:`ROWS`, on purpose: measured on 2 cores, that
+    order took 33 min for the whole table and the lecture figures' times 36.5 min, because those
+    start the Ant DIAYN row beside the forward/reverse row, which runs its own two seed processes.
+    """
+    return last_wall_seconds(runs / row.hw / (row.name or row.experiment))
 
 
 def main(argv: list[str] | None = None) -> dict:

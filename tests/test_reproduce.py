@@ -52,12 +52,10 @@ def test_every_row_names_an_experiment_and_parses() -> None:
             build_parser([exps[row.experiment]]).parse_args([row.experiment, *argv])
 
 
-def test_a_fresh_runs_folder_still_starts_the_longest_rows_first(tmp_path: Path) -> None:
-    # no run in tmp_path yet: the committed lecture figures' wall-clock orders the rows
-    seconds = {row.key: reproduce.last_seconds(row, tmp_path) for row in reproduce.ROWS}
-    assert seconds["hw3_diayn:mujoco_ant"] > seconds["hw7_divrs:fwd_rev_10_seeds"] > seconds["hw6_her:reacher"] > 0
+def test_rows_start_longest_first_by_their_last_run(tmp_path: Path) -> None:
+    row = next(r for r in reproduce.ROWS if r.key == "hw6_her:reacher")
+    assert reproduce.last_seconds(row, tmp_path) == 0.0  # never ran here
     out = tmp_path / "hw6_her" / "reacher"
     out.mkdir(parents=True)
     (out / "metrics.json").write_text('{"wall_seconds": 12.5}')
-    row = next(r for r in reproduce.ROWS if r.key == "hw6_her:reacher")
-    assert reproduce.last_seconds(row, tmp_path) == 12.5, "a run in --runs comes before the lecture figure's"
+    assert reproduce.last_seconds(row, tmp_path) == 12.5
