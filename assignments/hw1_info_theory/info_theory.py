@@ -309,7 +309,7 @@ def diayn_mi_lower_bound(log_q_z_given_s, z, log_p_z) -> float:
 
 
 def dads_mi_estimate(log_q_true, log_q_samples) -> float:
-    """DADS's estimate of I(S'; Z | S) (Sharma et al. 2020, Eq. 6-7), with L skills z_1..z_L ~ p(z):
+    """DADS's estimate of I(S'; Z | S) (Sharma et al. 2020), with L skills z_1..z_L ~ p(z):
 
         mean_i [ log q(s'_i | s_i, z_i) - log( (1/L) sum_l q(s'_i | s_i, z_l) ) ].
 

@@ -4,7 +4,7 @@ DIAYN (hw3) asks that a skill's *states* identify it. DADS asks that a skill's *
 predictable given the skill and diverse across skills, by maximising the conditional mutual
 information between the next state and the skill,
 
-    I(s'; z | s) = H(s' | s) - H(s' | s, z)                                        (Eq. 1-2)
+    I(s'; z | s) = H(s' | s) - H(s' | s, z)
 
 A learned *skill-dynamics* model q_phi(s' | s, z) bounds it from below,
 
@@ -12,11 +12,11 @@ A learned *skill-dynamics* model q_phi(s' | s, z) bounds it from below,
 
 and two players raise the bound (Algorithm 1):
 
-- the model, by maximum likelihood: minimise -E[log q_phi(s' | s, z)]              (Eq. 5)
+- the model, by maximum likelihood: minimise -E[log q_phi(s' | s, z)]
 - the skill policy pi(a | s, z), by SAC on the intrinsic reward that replaces the intractable
   marginal p(s' | s) by an average of the model over L other skills z_i ~ p(z). The paper writes
 
-      r_z(s, a, s') = log q_phi(s' | s, z) - log (1/L) sum_i q_phi(s' | s, z_i)           (Eq. 6)
+      r_z(s, a, s') = log q_phi(s' | s, z) - log (1/L) sum_i q_phi(s' | s, z_i)
 
   and the official code computes it with the own skill in the average, L + 1 terms in all, and the
   log-ratios clipped so that exp() cannot overflow:
@@ -387,7 +387,7 @@ def mixture_log_prob(logits: torch.Tensor, means: torch.Tensor, target: torch.Te
 
 
 def skill_dynamics_loss(log_prob: torch.Tensor, weights: torch.Tensor | None = None) -> torch.Tensor:
-    """The model's loss -E[w log q_phi(Delta | s~, z)] (Eq. 5), a scalar.
+    """The model's loss -E[w log q_phi(Delta | s~, z)] (the model's maximum-likelihood loss), a scalar.
 
     ``log_prob`` (B,); ``weights`` (B,) importance weights (treated as constants) or None for
     w = 1. The mean is over the batch (not normalised by the weights' sum), as in the official code.

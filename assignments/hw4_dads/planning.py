@@ -1,4 +1,4 @@
-"""Zero-shot planning in skill space with a learned skill-dynamics model (Sharma et al. 2020, Sec. 5, Alg. 2).
+"""Zero-shot planning in skill space with a learned skill-dynamics model (Sharma et al. 2020: MPPI over skills).
 
 A skill z held for H_Z steps is a *primitive*. A plan is a sequence of H_P primitives; the
 planner scores candidate plans by simulating them in the skill-dynamics model, never in the
@@ -8,7 +8,7 @@ environment, and improves its plan by model-predictive path integral control (MP
         K candidate plans z_k ~ N(mu, sigma^2 I), clipped to [-1, 1]^D, each smoothed over its
         primitives by z_t <- beta z_{t-1} + (1 - beta) z_t
         R_k = sum of the task reward along the model's prediction of plan k (H_P * H_Z steps)
-        mu_i = sum_k exp(gamma R_k) z_{k,i} / sum_p exp(gamma R_p)                         (Eq. 7)
+        mu_i = sum_k exp(gamma R_k) z_{k,i} / sum_p exp(gamma R_p)
     execute the first primitive mu_1 for H_Z steps in the environment, with the skill policy;
     shift the plan by one primitive (a fresh prior mean at the end) and plan again.
 
@@ -48,7 +48,7 @@ Controller = Callable[[np.ndarray, int], np.ndarray]
 
 @dataclass
 class MPCConfig:
-    """Zero-shot goal reaching by planning in skill space (MPPI over primitives; Alg. 2)."""
+    """Zero-shot goal reaching by planning in skill space (MPPI over primitives)."""
 
     seed: int = 0
     """random seed of the planner and of the goals"""
@@ -61,7 +61,7 @@ class MPCConfig:
     refine_steps: int = 10
     """R: MPPI refinements before a primitive is executed"""
     mppi_gamma: float = 10.0
-    """MPPI temperature gamma of Eq. 7 (0: average the candidates; large: keep the best)"""
+    """MPPI temperature gamma of the mean's update (0: average the candidates; large: keep the best)"""
     smoothing_beta: float = 0.9
     """beta of the smoothing z_t <- beta z_{t-1} + (1 - beta) z_t across a plan's primitives"""
     noise_std: float = 1.5**0.5
@@ -85,7 +85,7 @@ class MPCConfig:
 
 
 def mppi_weights(returns: np.ndarray, gamma: float) -> np.ndarray:
-    """The MPPI weights exp(gamma R_k) / sum_p exp(gamma R_p) of Eq. 7: (K,) float64, summing to 1.
+    """The MPPI weights exp(gamma R_k) / sum_p exp(gamma R_p) of the mean's update: (K,) float64, summing to 1.
 
     ``returns`` (K,) are the candidates' model returns (higher is better); ``gamma`` >= 0 (finite).
     Compute it stably: the weights do not change when a constant is added to every return, so
@@ -101,7 +101,7 @@ def mppi_weights(returns: np.ndarray, gamma: float) -> np.ndarray:
 
 
 def mppi_mean(candidates: np.ndarray, returns: np.ndarray, gamma: float) -> np.ndarray:
-    """The new plan mean mu = sum_k w_k z_k (Eq. 7): candidates (K, H_P, D), returns (K,) -> (H_P, D)."""
+    """The new plan mean mu = sum_k w_k z_k: candidates (K, H_P, D), returns (K,) -> (H_P, D)."""
     candidates = np.asarray(candidates, dtype=np.float64)
     if candidates.ndim != 3 or candidates.shape[0] != np.shape(returns)[0]:
         raise ValueError(f"candidates must be (K, H_P, D) with K = len(returns), got {candidates.shape}")
@@ -155,7 +155,7 @@ def plan_skills(
     smoothing_beta: float = 0.9,
     noise_std: float = 1.5**0.5,
 ) -> np.ndarray:
-    """Refine a plan mean (H_P, D) by ``refine_steps`` MPPI iterations (Alg. 2, inner loop).
+    """Refine a plan mean (H_P, D) by ``refine_steps`` MPPI iterations (the planner's inner loop).
 
     Each iteration: K = ``num_candidates`` plans mean + noise_std * N(0, I) drawn with ``rng``,
     clipped to [-1, 1]; ``smooth_sequences``; ``rollout_returns`` from ``start``; the new mean is
@@ -186,7 +186,7 @@ def mpc_episode(
     rng: np.random.Generator,
     num_primitives: int,
 ) -> dict[str, np.ndarray]:
-    """Model-predictive control in skill space (Alg. 2, outer loop) for ``num_primitives`` decisions.
+    """Model-predictive control in skill space (the planner's outer loop) for ``num_primitives`` decisions.
 
     Args:
         plan: ``plan(o, mean) -> refined mean (H_P, D)`` (e.g. ``plan_skills`` with its settings).

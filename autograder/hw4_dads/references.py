@@ -82,7 +82,7 @@ def sgd_step(weights, spec: dict, s, z, delta, lr: float, sample_weights=None) -
 
 
 def mppi_weights(returns: np.ndarray, gamma: float) -> np.ndarray:
-    """Eq. 7's weights exp(gamma R_k) / sum_p exp(gamma R_p) (scipy's softmax)."""
+    """MPPI's weights exp(gamma R_k) / sum_p exp(gamma R_p) (scipy's softmax)."""
     return softmax(gamma * np.asarray(returns, dtype=np.float64))
 
 

@@ -1,4 +1,4 @@
-"""Part 5: planning in skill space: MPPI's weights and mean (Eq. 7), smoothing, model rollouts, the
+"""Part 5: planning in skill space: MPPI's weights and mean, smoothing, model rollouts, the
 planner on known dynamics against a grid search, the MPC loop, the discrete chooser, the metric."""
 
 import numpy as np
@@ -11,7 +11,7 @@ from autograder.hw4_dads.references import probe_as
 
 @graded(points=3, visibility="visible")
 def test_mppi_weights_and_mean(sub, grade):
-    """mppi_weights / mppi_mean: Eq. 7, shift-invariant, finite at large returns, limits gamma -> 0 and infinity"""
+    """mppi_weights / mppi_mean: shift-invariant, finite at large returns, limits gamma -> 0 and infinity"""
     rng = np.random.default_rng(30)
     returns = rng.normal(size=7) * 2
     cands = rng.uniform(-1, 1, size=(7, 3, 2))
@@ -30,7 +30,7 @@ def test_mppi_weights_and_mean(sub, grade):
         grade.part(
             1,
             np.allclose(mu, num / np.exp(0.7 * returns).sum(), atol=1e-12),
-            "mppi_mean is not sum_k w_k z_k (Eq. 7) over the K candidates",
+            "mppi_mean is not sum_k w_k z_k over the K candidates",
         )
 
     def stable():

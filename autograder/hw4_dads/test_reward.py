@@ -19,7 +19,7 @@ def _reward_hint(got: np.ndarray, log_q: np.ndarray, log_q_alt: np.ndarray) -> s
     if np.allclose(got, -ref.dads_reward(log_q, log_q_alt), atol=1e-6):
         return " (the sign is flipped: reward transitions the own skill explains better than the others)"
     if np.allclose(got, math.log(L) - np.log(np.exp(diff).sum(0)), atol=1e-6):
-        return " (that is Eq. 6 without the own skill's term: the official reward has log(L + 1) and the +1)"
+        return " (that is the paper's form without the own skill's term: the official reward has log(L + 1) and the +1)"
     if np.allclose(got, math.log(L) - np.log(1 + np.exp(diff).sum(0)), atol=1e-6):
         return " (log L instead of log(L + 1): the own skill is one of the L + 1 terms)"
     if np.allclose(got, math.log(L + 1) - np.log(np.exp(diff).sum(0)), atol=1e-6):

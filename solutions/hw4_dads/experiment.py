@@ -1,12 +1,12 @@
 """Experiments of hw4: ``python -m assignments.hw4_dads.experiment NAME [--seed S] [--out DIR] [flags]``.
 
 - ``pointmass_discrete``: DADS with K = 8 one-hot skills on a 20-wide PointMass arena; skill
-  traces, the model's predicted trajectories against the real ones (the paper's Fig. 14) and the
+  traces, the model's predicted trajectories against the real ones and the
   held-out DADS reward of fresh rollouts.
 - ``pointmass_continuous``: DADS with z ~ U(-1, 1)^2; the heading each z ends up with over a grid
-  of skills (the paper's Fig. 5), traces, prediction error and held-out reward.
-- ``mpc``: zero-shot goal reaching by planning in skill space with the learned model (MPPI,
-  Alg. 2) against random skills, the best fixed skill, and DIAYN's skills (your hw3 DIAYN) with a
+  of skills, traces, prediction error and held-out reward.
+- ``mpc``: zero-shot goal reaching by planning in skill space with the learned model (MPPI)
+  against random skills, the best fixed skill, and DIAYN's skills (your hw3 DIAYN) with a
   skill-dynamics model fitted afterwards and the same discrete planner as DADS's discrete skills.
 - ``mpc_seeds``: ``mpc`` at ``--num-seeds`` consecutive seeds; each method's mean and range over them.
 - ``mujoco``: DADS on the official Ant (x-y prior, D = 2, L = 100); smoke-sized by default.
@@ -571,7 +571,7 @@ EXPERIMENTS = [
             ("--seed", "0"), ("--dads-steps", "3000", "--dads-discrete-steps", "2000", "--diayn-steps", "2000",
                               "--num-goals", "5"),
             "Sharma et al. 2020, Dynamics-Aware Unsupervised Discovery of Skills",
-            "Sec. 5-6 (zero-shot goal reaching by planning in skill space)",
+            "zero-shot goal reaching by planning in skill space",
             "planning with DADS skills and their model reaches new goals; DIAYN's skills with a model fitted "
             "afterwards plan worse",
             "normalised distance dads {normalized_distance.dads:.2f}, diayn {normalized_distance.diayn:.2f}, "
@@ -590,7 +590,7 @@ EXPERIMENTS = [
         "DADS on Ant-v5 with the x-y prior (D = 2, L = 100); smoke-sized by default (see the README)",
         headlines=(Headline(  # its lecture figure (100k steps) comes from `make reproduce`, not `make figures`
             ("--seed", "0", "--total-steps", "100000"), ("--total-steps", "2000"),
-            "Sharma et al. 2020", "Sec. 6 (Ant skills under the x-y prior)",
+            "Sharma et al. 2020", "Ant skills under the x-y prior",
             "Ant skills whose x-y motion the skill dynamics predicts (millions of steps in the paper)",
             "{mean_distance_travelled:.2f} travelled per episode after 100k steps (no gait yet)", "traces.png",
             figures=False),),
@@ -603,7 +603,7 @@ EXPERIMENTS = [
         headlines=(Headline(
             (*DADS_ANT_FLAGS, "--checkpoint", "runs/checkpoints/hw4_dads-ant.ckpt"),
             ("--total-steps", "2500", "--mpc-goals", "2", "--eval-grid", "2", "--heldout-skills", "2"),
-            "Sharma et al. 2020", "Sec. 6 (Ant skills under the x-y prior; zero-shot MPC to goals)",
+            "Sharma et al. 2020", "Ant skills under the x-y prior; zero-shot MPC to goals",
             "Ant skills that walk in different directions, a skill-dynamics model that predicts them, and "
             "planning with that model to reach new goals",
             "displacement {displacement_ratio:.1f}x a random policy's, x-y prediction error "

@@ -27,7 +27,7 @@ MUTANTS = [
             "test_dads_reward_limits_and_clip",
             "test_compute_dads_reward_discrete_is_exact_marginal",
         ],
-        why="the paper's Eq. 6 without the own skill: not the official reward, and not bounded by log(L + 1)",
+        why="the paper's form without the own skill: not the official reward, and not bounded by log(L + 1)",
     ),
     Mutant(
         "reward_missing_plus_one",
