@@ -1,8 +1,8 @@
 """Given code of every skill-discovery assignment (hw3 DIAYN and SMERL, hw4 DADS, hw7 DIVRS).
 
 A skill-conditioned policy pi(a | s, z) sees the state with the skill appended; the skill is drawn
-once per episode and kept for all of it (Eysenbach et al. 2019, Sec. 3; Sharma et al. 2020,
-Sec. 3). What lives here is infrastructure, not an exercise:
+once per episode and kept for all of it (Eysenbach et al. 2019, Sec. 3; Sharma et al.
+2020). What lives here is infrastructure, not an exercise:
 
 - :class:`SkillWrapper` appends a discrete skill (one-hot of K) or a continuous one (z in
   [-1, 1]^D) to the observation; :func:`make_skill_env` builds one for an env id, with the x-y
