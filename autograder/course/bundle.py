@@ -27,6 +27,9 @@ if [ "${RLCOURSE_SKIP_PIP:-0}" != "1" ]; then
   python3 -m pip install --quiet -r requirements.txt
 fi
 python3 -c "import autograder.grader.plugin, autograder.{hw}"  # the grader and its tests import here
+# this image's grading key (autograder/grader/keyed.py): a regrade in the same image meets the same
+# secrets, so it gives the same grade; the key is made here, never shipped in the bundle
+python3 -c "from autograder.grader import keyed; keyed.key()"
 """
 
 RUN_AUTOGRADER = """#!/usr/bin/env bash

@@ -12,6 +12,7 @@ nothing behind.
 
 from __future__ import annotations
 
+import hashlib
 import os
 import stat
 from dataclasses import dataclass, field
@@ -45,6 +46,14 @@ class Snapshot:
             fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW, 0o644)
             with os.fdopen(fd, "wb") as f:
                 f.write(data)
+
+    def digest(self) -> str:
+        """sha256 of the files (names and bytes, in sorted order): what keys the grading's secrets (``keyed``)."""
+        h = hashlib.sha256()
+        for rel in sorted(self.files):
+            data = self.files[rel]
+            h.update(rel.encode("utf-8", "surrogateescape") + b"\0" + len(data).to_bytes(8, "little") + data)
+        return h.hexdigest()
 
 
 def _printable(name: str) -> str:

@@ -41,6 +41,7 @@ import sys
 import sysconfig
 import tempfile
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
@@ -90,6 +91,10 @@ class Served(Protocol):
 
     def answer(self, payload: bytes) -> bytes:
         """The framed answer's payload (a status byte first, ``wire.SERVED_OK`` or ``SERVED_REFUSED``)."""
+        ...
+
+    def bind(self, digest: Callable[[], str], label: str) -> None:
+        """Key the secrets it draws to the submission (``digest()``, asked once the child runs) and ``label``."""
         ...
 
 
@@ -314,6 +319,8 @@ class Run:
 
     def __init__(self, hw: str, config: SandboxConfig, snapshot: intake.Snapshot):
         self.hw, self.config = hw, config
+        self.digest = snapshot.digest()
+        """sha256 of the submission's files as read (what keys the grading's secrets: ``keyed``)"""
         self.dir = Path(tempfile.mkdtemp(prefix="rlgrade-"))
         try:
             os.chmod(self.dir, 0o755)
@@ -828,6 +835,12 @@ class Sandbox:
                 raise SecureModeError(f"secure mode: the {off[0]} layer is not on ({self.layers.get(off[0])})")
         self.deadline = time.monotonic() + self.budget
 
+    def submission_digest(self) -> str:
+        """sha256 of the submission's files (the child runs, so the run folder exists)."""
+        if self.run is None:
+            self.run = Run(self.hw, self.config, intake.read_submission(self.submission))
+        return self.run.digest
+
     # ---- requests -------------------------------------------------------------------------------
     def request(self, msg: dict[str, Any], serve: Served | None = None) -> Any:
         """Send one call and return its plain-data result (one child per test: once the child
@@ -1122,6 +1135,9 @@ class Submission:
         if named is not None and name not in named:  # the test author's mistake, not the student's
             raise ValueError(f"probe {name!r} is not named by this test (its child holds only {sorted(named)}): "
                              "name probes by string literals in the test or the code it reaches")
+        if serve is not None:  # its secrets: the same for this submission at every grading (``keyed``)
+            label = f"{self._sandbox.hw}/{name}/" + json.dumps([args, kwargs], sort_keys=True, default=repr)
+            serve.bind(self._sandbox.submission_digest, label)
         return self._sandbox.request({"op": "probe", "target": name, "args": list(args), "kwargs": kwargs}, serve)
 
     def raises(self, target: str, *args: Any, **kwargs: Any) -> StudentError | None:

@@ -8,7 +8,9 @@ proxy with the same interface whose every ``reset``/``step`` is one round trip t
 its own generator, seeded by the grader. So the grader
 
 - **decides what the child sees**: a served environment may relabel what it shows (secret ids for
-  the cells of a grid world), and maps the returned artefacts back before its own rollouts;
+  the cells of a grid world), and maps the returned artefacts back before its own rollouts; its
+  secrets come from :meth:`ServedEnvironment.secret_rng`, keyed to the grader's installation and the
+  submission (``keyed``), so a submission graded again meets the same secret and the same grade;
 - **counts what the child did**: a run that did not take its episodes in the grader's
   environment, or that asked for more than the environment allows, is refused with a message,
   whatever tables it returns.
@@ -22,10 +24,15 @@ the artefacts of a run the environment does not count.
 
 from __future__ import annotations
 
+import secrets
+from collections.abc import Callable
 from typing import Any
+
+import numpy as np
 
 from autograder.api import Grade
 from autograder.child import wire
+from autograder.grader import keyed
 
 
 class Refused(Exception):
@@ -40,6 +47,21 @@ class ServedEnvironment:
         """requests answered or refused"""
         self.refusals: list[str] = []
         """the reasons of the refused requests, in order"""
+        self._digest: Callable[[], str] | None = None
+        self._label = ""
+
+    def bind(self, digest: Callable[[], str], label: str) -> None:
+        """Key :meth:`secret_rng` to the submission (``digest()``, asked when the secret is drawn) and
+        ``label`` (which check). ``Submission.probe`` binds every environment it serves."""
+        self._digest, self._label = digest, label
+
+    def secret_rng(self) -> np.random.Generator:
+        """The generator of this environment's secrets: keyed by the grader's key, the submission and
+        the check (``keyed``: the same submission meets the same secret at every grading); an
+        environment never bound (a test of the environment itself) draws from the operating system."""
+        if self._digest is None:
+            return np.random.default_rng(secrets.randbits(128))
+        return keyed.generator(self._digest(), self._label)
 
     def answer(self, payload: bytes) -> bytes:
         """One frame's answer: ``SERVED_OK`` and :meth:`handle`'s bytes, or ``SERVED_REFUSED`` and the reason.

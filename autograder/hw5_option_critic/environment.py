@@ -6,8 +6,9 @@ learning at all. The learning checks therefore never let the child hold the envi
 ``step`` of it is one round trip to :class:`ServedFourRooms` here, which steps the real
 :class:`rlcourse.envs.four_rooms.FourRoomsBatch` with the grader's own generator. What the child sees:
 
-- **secret cell ids**: the 104 states are relabelled by a permutation drawn for each check from the
-  operating system's entropy, never sent to the child. Tables planned from the layout land on the
+- **secret cell ids**: the 104 states are relabelled by a permutation drawn on the child's first
+  request from a generator keyed by the grader's secret key, the submission's bytes and the check
+  (``autograder/grader/keyed.py``), never sent to the child. Tables planned from the layout land on the
   wrong cells; the returned tables are mapped back before the grader's rollouts. Relabelling the
   states is an exact symmetry of a tabular learner that only reads and writes the rows of the
   states it visits (the three given train() loops): the same random draws give the same real
@@ -41,7 +42,6 @@ step      ``b"S"`` + uint8[n] actions      int16[n] next states, float64[n] rewa
 
 from __future__ import annotations
 
-import secrets
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -90,14 +90,11 @@ class ServedFourRooms(ServedEnvironment):
         self.env = FourRoomsBatch(runs, np.random.default_rng([ENV_STREAM, seed]), episodes=episodes,
                                   episode_length=episode_length, goal=EAST_HALLWAY, switch_episode=switch_episode,
                                   switch_goals=None if switch_goals is None else np.asarray(switch_goals))  # fmt: skip
-        if relabel is None:
-            relabel = np.random.default_rng(secrets.randbits(128)).permutation(N_STATES)
-        self.label = np.asarray(relabel, dtype=np.int64)
-        """``(104,)``: the child's id of each state (secret)"""
-        if sorted(self.label.tolist()) != list(range(N_STATES)):
-            raise ValueError("relabel must be a permutation of the 104 states")
-        self.state_of = np.argsort(self.label)
-        """``(104,)``: the state behind each id the child sees"""
+        self.label = self.state_of = np.zeros(0, dtype=np.int64)
+        """``(104,)``: the child's id of each state, and the state behind each id (secret; drawn on the
+        child's first request from :meth:`secret_rng`, keyed to the submission, unless given)"""
+        if relabel is not None:
+            self._set_labels(relabel)
         shuffle = np.random.default_rng([ACTION_STREAM, seed]).random((N_STATES, N_ACTIONS)).argsort(axis=1)
         self.action_label = np.argsort(shuffle, axis=1)
         """``(104, 4)``: the child's id of action ``a`` in state ``s`` is ``action_label[s, a]``"""
@@ -108,8 +105,20 @@ class ServedFourRooms(ServedEnvironment):
         self.steps = 0
         """batched steps taken (every run moves on each)"""
 
+    def _set_labels(self, relabel: np.ndarray) -> None:
+        label = np.asarray(relabel, dtype=np.int64)
+        if sorted(label.tolist()) != list(range(N_STATES)):
+            raise ValueError("relabel must be a permutation of the 104 states")
+        self.label, self.state_of = label, np.argsort(label)
+
+    def _labels(self) -> None:
+        """Draw the secret cell ids if none are set yet (on the first request, or for the verdict)."""
+        if not self.label.size:
+            self._set_labels(self.secret_rng().permutation(N_STATES))
+
     # ---- requests -------------------------------------------------------------------------------
     def handle(self, payload: bytes) -> bytes:
+        self._labels()
         op, body = payload[:1], payload[1:]
         env = self.env
         if op == b"H":
@@ -164,6 +173,7 @@ class ServedFourRooms(ServedEnvironment):
         shape checks of the metrics, which name it)."""
         if not isinstance(out, dict):
             return out
+        self._labels()
         restored = dict(out)
         for key, value in out.items():
             if not isinstance(value, np.ndarray) or value.ndim < 2 or value.shape[1] != N_STATES:

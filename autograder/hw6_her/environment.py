@@ -11,9 +11,10 @@ round trip to :class:`ServedBitFlip` here, which steps real
 child sees:
 
 - **secret action ids**: the child's action ``c`` flips the real bit ``flips[c]``, a permutation
-  of the bits drawn for each check from the operating system's entropy on the child's first
-  request (the child is already running, and never holds the grader's memory), never sent to the
-  child, and never the identity. "Flip the first differing bit" then flips another bit: hand-made
+  of the bits drawn on the child's first request from a generator keyed by the grader's secret
+  key, the submission's bytes and the check (``autograder/grader/keyed.py``: the same submission
+  meets the same permutation at every grading; no child holds the key), never sent to the child,
+  and never the identity. "Flip the first differing bit" then flips another bit: hand-made
   weights reach the goal only by chance (the threshold's docstring gives how often), while a
   learner reads the permutation off the transitions it is served, as the reference does.
 - **secret bit mask**: the shown state and goal are the real ones XOR a secret mask (drawn with the
@@ -27,8 +28,9 @@ child sees:
 
 The permutation and the mask are not symmetries of a neural network's learning from a given seed
 (its initial weights are fixed, and which output unit means which bit changes its updates), so the
-grade of one seed varies a little with the draw; the threshold's docstring gives the spread over
-seeds, each with its own draw.
+measurement of one seed varies a little with the draw; the threshold's docstring gives the spread
+over seeds, each with its own draw. That is why the draw is keyed to the submission rather than
+fresh at each grading: a submission near the threshold gets one grade, however often it is graded.
 
 What the grader counts: the run is refused (the check earns nothing, with a message) unless
 ``episodes`` episodes ended in this environment (the goal reached or truncated: episodes abandoned
@@ -54,7 +56,6 @@ step      ``b"S"`` + ``i`` + uint8 action   uint8[n] shown next state, uint8 fla
 
 from __future__ import annotations
 
-import secrets
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -126,9 +127,9 @@ class ServedBitFlip(ServedEnvironment):
         self.flips, self.mask = flips, mask
 
     def _draw_secret(self) -> None:
-        """A fresh permutation and mask from the operating system's entropy (the identity is redrawn:
-        under it a planner of differences reaches every goal)."""
-        rng = np.random.default_rng(secrets.randbits(128))
+        """A permutation and a mask from :meth:`secret_rng` (keyed to the submission; the identity is
+        redrawn: under it a planner of differences reaches every goal)."""
+        rng = self.secret_rng()
         flips = rng.permutation(self.bits)
         while self.bits > 1 and np.array_equal(flips, np.arange(self.bits)):
             flips = rng.permutation(self.bits)

@@ -122,10 +122,27 @@ def test_the_child_sees_only_relabelled_ids_and_never_the_permutation(proxy, mon
 def test_the_actions_are_shuffled_per_cell_from_the_seed():
     a, b = ServedFourRooms(RUNS, EPISODES, 11), ServedFourRooms(RUNS, EPISODES, 11)
     np.testing.assert_array_equal(a.action_of, b.action_of)  # reproducible grades
-    assert not np.array_equal(a.label, b.label)  # a fresh secret per check
+    a._labels(), b._labels()
+    assert not np.array_equal(a.label, b.label)  # unbound to a submission: a fresh secret from the OS
     rows = np.arange(N_STATES)[:, None]
     np.testing.assert_array_equal(a.action_label[rows, a.action_of], np.tile(np.arange(N_ACTIONS), (N_STATES, 1)))
     assert len({tuple(r) for r in a.action_of}) > 10
+
+
+def test_the_cell_ids_are_keyed_to_the_submission(monkeypatch):
+    """Bound like Submission.probe binds it: one submission, one secret; another submission, another."""
+    monkeypatch.setenv("RLGRADE_KEY", "ab" * 32)
+    envs = [ServedFourRooms(RUNS, EPISODES, 11) for _ in range(3)]
+    for env, digest in zip(envs, ("d1", "d1", "d2")):
+        env.bind(lambda d=digest: d, "hw5_option_critic/learn/[seed=11]")
+        env._labels()
+    np.testing.assert_array_equal(envs[0].label, envs[1].label)
+    assert not np.array_equal(envs[0].label, envs[2].label)
+    monkeypatch.setenv("RLGRADE_KEY", "cd" * 32)  # another installation: another secret
+    other = ServedFourRooms(RUNS, EPISODES, 11)
+    other.bind(lambda: "d1", "hw5_option_critic/learn/[seed=11]")
+    other._labels()
+    assert not np.array_equal(envs[0].label, other.label)
 
 
 def test_tables_of_a_run_that_skipped_the_environment_are_refused():
