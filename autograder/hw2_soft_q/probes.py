@@ -6,9 +6,12 @@ No expected values live here: the graded tests compute those from independent re
 
 from __future__ import annotations
 
+import contextlib
+
 import gymnasium as gym
 import numpy as np
 import torch
+import wire
 from gymnasium import spaces
 from probing import call_torch, submission, submission_function
 
@@ -68,41 +71,107 @@ def soft_dqn_loss_case(seed: int, gamma: float, alpha: float, batch_size: int = 
     return out
 
 
-class _TwoArmChain(gym.Env):
-    """One state, two actions paying ``rewards``; never terminates (only the time limit ends episodes)."""
+class ServedTwoArmChainEnv(gym.Env):
+    """The two-arm chain's interface (what the given soft DQN loop uses) over the grader's chain
+    (``autograder/hw2_soft_q/environment.py``): the learning check's probe puts it where train() calls
+    ``make_env``. One state, shown as zeros; ``reset`` and ``step`` are one round trip each to the
+    grader, which pays each arm a reward of its own choosing and truncates every episode after the
+    time limit (none terminates)."""
 
-    def __init__(self, rewards=(1.0, 0.0)):
-        self.rewards = np.asarray(rewards, dtype=np.float64)
+    metadata = {"render_modes": []}
+
+    def __init__(self):
+        self.n_actions, self.time_limit, self.total_steps = np.frombuffer(wire.exchange(b"H"), "<i4").tolist()
         self.observation_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
-        self.action_space = spaces.Discrete(len(self.rewards))
+        self.action_space = spaces.Discrete(self.n_actions)
 
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
+        wire.exchange(b"R")
         return np.zeros(1, dtype=np.float32), {}
 
     def step(self, action):
-        return np.zeros(1, dtype=np.float32), float(self.rewards[int(action)]), False, False, {}
+        if not self.action_space.contains(action):
+            raise ValueError(f"action must be an integer in [0, {self.n_actions}), got {action!r}")
+        answer = wire.exchange(b"S" + bytes([int(action)]))
+        reward = float(np.frombuffer(answer, "<f8", count=1)[0])
+        return np.zeros(1, dtype=np.float32), reward, bool(answer[8] & 1), bool(answer[8] & 2), {}
+
+
+class ServedGridWorldEnv(gym.Env):
+    """The gridworld's interface (what the given ``train_tabular`` uses) over the grader's gridworld
+    (``autograder/hw2_soft_q/environment.py``): the learning check's probe puts it where
+    train_tabular() calls ``make_env``. States and actions are the ids the grader shows (a secret
+    relabelling of the cells, the actions shuffled per cell); ``reset`` and ``step`` are one round
+    trip each, and the grader steps the real gridworld with its own generator (the ``seed`` of
+    ``reset`` is ignored). It has no model: ``unwrapped`` is the proxy itself, without
+    ``transition_matrix`` or ``reward_matrix``."""
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, config):
+        answer = wire.exchange(b"H")
+        n_states, n_actions, self.episode_length, self.total_steps = np.frombuffer(answer, "<i4", count=4).tolist()
+        slip, step_reward = np.frombuffer(answer, "<f8", count=2, offset=16).tolist()
+        if (float(config.slip), float(config.step_reward)) != (slip, step_reward):
+            raise ValueError(f"the grader serves the gridworld with slip {slip} and step_reward {step_reward}, and "
+                             f"train_tabular asked for {config.slip} and {config.step_reward}: build the "
+                             "environment from the config train_tabular was given")
+        self.observation_space = spaces.Discrete(n_states)
+        self.action_space = spaces.Discrete(n_actions)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        return int(np.frombuffer(wire.exchange(b"R"), "<i2")[0]), {}
+
+    def step(self, action):
+        if not self.action_space.contains(action):
+            raise ValueError(f"action must be an integer in [0, {self.action_space.n}), got {action!r}")
+        answer = wire.exchange(b"S" + bytes([int(action)]))
+        state = int(np.frombuffer(answer, "<i2", count=1)[0])
+        reward = float(np.frombuffer(answer, "<f8", count=1, offset=2)[0])
+        return state, reward, bool(answer[10] & 1), bool(answer[10] & 2), {}
+
+
+@contextlib.contextmanager
+def _served(module, make_env):
+    """``module.make_env`` replaced by ``make_env`` (the served environment's proxy) for the block."""
+    real = module.__dict__.get("make_env", _MISSING)
+    module.make_env = make_env
+    try:
+        yield
+    finally:
+        if real is _MISSING:
+            del module.make_env
+        else:
+            module.make_env = real
+
+
+_MISSING = object()
 
 
 def soft_dqn_two_arm(seed: int, alpha: float, gamma: float, total_steps: int, time_limit: int):
-    """Train the student's soft DQN on a one-state, time-limited chain; returns the Q-network's
-    weights (the grader evaluates Q(s, .) itself)."""
-    env_id = "hw2probe/TwoArmChain-v0"
-    if env_id not in gym.registry:
-        gym.register(env_id, entry_point=_TwoArmChain, max_episode_steps=time_limit)
+    """Train the student's soft DQN on the grader's one-state, time-limited chain (``ServedTwoArmChainEnv``
+    where train() calls ``make_env``); returns the Q-network's weights (the grader evaluates Q(s, .)
+    itself, against Q* of the rewards it paid)."""
     mod = submission("soft_dqn")
     config = mod.SoftDQNConfig(
-        env_id=env_id, seed=seed, total_steps=total_steps, alpha=alpha, gamma=gamma, lr=3e-3, final_lr=3e-4,
-        batch_size=32, buffer_size=10_000, learning_starts=200, tau=0.05, hidden=(32,), eval_episodes=0,
+        env_id="hw2probe/TwoArmChain-v0", seed=seed, total_steps=total_steps, alpha=alpha, gamma=gamma, lr=3e-3,
+        final_lr=3e-4, batch_size=32, buffer_size=10_000, learning_starts=200, tau=0.05, hidden=(32,),
+        eval_episodes=0,
     )
-    out = mod.train(config)
+    with _served(mod, lambda config: ServedTwoArmChainEnv()):
+        out = mod.train(config)
     return {"q_net": module_weights(out["q_net"])}
 
 
 def tabular_run(seed: int, total_steps: int):
-    """Run the student's tabular soft Q-learning with the default config otherwise."""
+    """Run the student's tabular soft Q-learning, the default config otherwise, in the grader's gridworld
+    (``ServedGridWorldEnv`` where train_tabular() calls ``make_env``); returns ``q`` and ``visits`` in the
+    ids the grader showed (it maps them back)."""
     mod = submission("soft_q")
-    out = mod.train_tabular(mod.TabularSoftQConfig(seed=seed, total_steps=total_steps))
+    with _served(mod, ServedGridWorldEnv):
+        out = mod.train_tabular(mod.TabularSoftQConfig(seed=seed, total_steps=total_steps))
     return {"q": np.asarray(out["q"], dtype=np.float64), "visits": np.asarray(out["visits"], dtype=np.float64)}
 
 

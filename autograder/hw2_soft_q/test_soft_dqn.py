@@ -1,4 +1,4 @@
-"""Part 4: soft DQN (targets, loss, Boltzmann sampling, a seeded learning check)."""
+"""Part 4: soft DQN (targets, loss, Boltzmann sampling, a seeded learning check in a chain served from the grader)."""
 
 import numpy as np
 import torch
@@ -7,6 +7,7 @@ from assignments.hw2_soft_q.soft_dqn import make_q_network
 from autograder.api import graded
 from autograder.grader.artefacts import load_network
 from autograder.grader.learning import LearningCheck
+from autograder.hw2_soft_q.environment import served_two_arm_chain
 from autograder.hw2_soft_q.references import boltzmann, soft_v
 
 
@@ -86,35 +87,57 @@ def test_soft_dqn_math(sub, grade):
 
 
 def two_arm_metrics(grade, out) -> dict[str, float]:
-    """The given make_q_network with the returned weights, evaluated at the chain's one state."""
+    """The given make_q_network with the returned weights, evaluated at the chain's one state, against
+    Q* of the rewards the grader's chain paid (``out["served"]``)."""
     net = load_network(grade, make_q_network(1, 2, (32,)), out, "q_net", "Q-network")
     with torch.no_grad():
         q = grade.array(net(torch.zeros(1, 1))[0].double().numpy(), shape=(2,), name="learned Q(s, .)")
-    return {"q0": float(q[0]), "q1": float(q[1]), "max_error": float(np.max(np.abs(q - TWO_ARM_Q_STAR)))}
+    q_star = out["served"].q_star()
+    return {"q0": float(q[0]), "q1": float(q[1]), "q_star0": float(q_star[0]), "q_star1": float(q_star[1]),
+            "max_error": float(np.max(np.abs(q - q_star)))}
 
 
-#: Q* of the chain: r + gamma * alpha * logsumexp(r / alpha) / (1 - gamma) with r = (1, 0), gamma = 0.5, alpha = 1
-TWO_ARM_Q_STAR = np.array([1.0, 0.0]) + 0.5 * soft_v(np.array([1.0, 0.0]), 1.0) / 0.5
-CHECKS = {"two_arm": LearningCheck("soft_dqn_two_arm", {"alpha": 1.0, "gamma": 0.5, "total_steps": 3000,
-                                                        "time_limit": 5}, 4, two_arm_metrics)}  # fmt: skip
+GAMMA, ALPHA, TOTAL_STEPS, TIME_LIMIT = 0.5, 1.0, 3000, 5
+CHECKS = {"two_arm": LearningCheck("soft_dqn_two_arm", {"alpha": ALPHA, "gamma": GAMMA, "total_steps": TOTAL_STEPS,
+                                                        "time_limit": TIME_LIMIT}, 4, two_arm_metrics,
+                                   served_two_arm_chain(TOTAL_STEPS, GAMMA, ALPHA, TIME_LIMIT))}  # fmt: skip
+
+TWO_ARM_THRESHOLD = 0.02
+"""max |Q - Q*| at the chain's state, Q* of the secret rewards. The problem is noiseless, so the
+reference's error is tiny: over seeds 0-19 (4 is graded), each with its own secret draw, in the served
+chain (``python -m benchmarks.thresholds hw2_soft_q --check two_arm``): [3.5e-6, 8.5e-6], mean 5.9e-6
+(graded seed 4.5e-6); with the public rewards (1, 0) it was [2.9e-6, 4.0e-6]. At the worst corners of
+the secret range, a hard max target is off by 0.079 (gap 2.5) and a truncation stored as termination
+by 0.19 (better arm 0.5, gap 2.5), so both fail at every draw. The threshold was 0.1 while the rewards
+were public; at 0.02 a guessed network lands within it for about 1 draw in 10,000 (Q* of the secret
+rewards is uniform over 15 units of area, the box around a guess is 0.04 wide), and the network set by
+hand to the public chain's Q* is off by at least 0.5 (the draw keeps that distance; median 1.95 over
+2,000 draws)."""
 
 
+# 90 s: the 3,000 steps and 601 resets are 3,601 round trips to the grader, about 0.5 s of CPU (the grading
+# command of the reference, this test only, median of five runs on two busy cores: 10.3 s of CPU served
+# against 9.8 s with the chain in the child)
 @graded(points=3, visibility="hidden", timeout=90)
 def test_soft_dqn_learns_two_arm_chain(sub, grade):
     """train: soft DQN learns Q* of a one-state chain with a 5-step time limit (no terminal states)
 
-    One state, two actions paying 1 and 0, gamma = 0.5, alpha = 1, episodes truncated after 5 steps
-    and never terminated, so Q* = r + gamma * alpha * logsumexp(r / alpha) / (1 - gamma) = (2.313, 1.313).
-    The problem is noiseless, so the reference's error is tiny: over seeds 0-19 (4 is graded), with
-    the grader evaluating the returned network, max |Q - Q*| in [2.9e-6, 4.0e-6]. Treating truncation
-    as termination gives about (1.88, 0.89), a hard max (2.00, 1.00). Threshold 0.1.
+    One state, two actions, gamma = 0.5, alpha = 1, episodes truncated after 5 steps and never
+    terminated, so Q* = r + gamma * alpha * logsumexp(r / alpha) / (1 - gamma). Your train() runs in
+    the sandbox, but the chain is the grader's: the environment make_env builds steps it, and it pays
+    each arm a reward of its own choosing for this check (the better one 0.5 to 2.5, the other 0.5 to
+    2.5 less), so only a network learned from its steps holds that Q*. A network from a run that did
+    not take its 3,000 steps there earns nothing. The grader evaluates the returned network at the
+    chain's state; the reference is within 1e-5 of Q*. Treating truncation as termination, or a hard
+    max, is off by 0.08 or more.
     """
     m = CHECKS["two_arm"].run(sub, grade)
     q = np.array([m["q0"], m["q1"]])
-    q_star = TWO_ARM_Q_STAR
+    q_star = np.array([m["q_star0"], m["q_star1"]])
     err = m["max_error"]
     hint = ""
-    if np.all(q < q_star - 0.1):
+    if np.all(q < q_star - TWO_ARM_THRESHOLD):
         hint = (": the values are too low; a time-limit truncation is not a terminal state (store `terminated`, "
                 "not `terminated or truncated`), and the soft value exceeds the max")
-    grade.part(3, err < 0.1, f"learned Q = {np.round(q, 3).tolist()}, expected {np.round(q_star, 3).tolist()}{hint}")
+    grade.part(3, err < TWO_ARM_THRESHOLD,
+               f"learned Q = {np.round(q, 3).tolist()}, expected {np.round(q_star, 3).tolist()}{hint}")

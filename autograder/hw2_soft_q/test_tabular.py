@@ -1,8 +1,10 @@
-"""Part 3: tabular soft Q-learning from samples."""
+"""Part 3: tabular soft Q-learning from samples (the learning check's gridworld served from the grader)."""
 
 import numpy as np
 
 from autograder.api import graded
+from autograder.grader.learning import LearningCheck
+from autograder.hw2_soft_q.environment import served_gridworld
 from autograder.hw2_soft_q.references import gridworld_model, soft_policy_iteration, soft_v
 
 
@@ -31,24 +33,61 @@ def test_soft_q_learning_update(sub, grade):
                "with terminated=True the target is just r: there is no next state to bootstrap from")
 
 
+P, R, TERMINAL = gridworld_model(slip=0.1, step_reward=-0.1)
+Q_STAR, _, _ = soft_policy_iteration(P, R, 0.9, 0.1)
+"""the soft-optimal Q of the check's gridworld (the default config: slip 0.1, step reward -0.1,
+gamma 0.9, alpha 0.1), by the references' soft policy iteration on the real model"""
+TOTAL_STEPS = 30_000
+
+
+def tabular_metrics(grade, out) -> dict[str, float]:
+    """The returned tables, in the real cells' ids (the served gridworld maps them back): the share of
+    non-terminal pairs visited, and max |Q - Q*| over those pairs."""
+    q = grade.array(out["q"], shape=R.shape, name="learned q")
+    visits = grade.array(out["visits"], shape=R.shape, name="visits")
+    visited = (visits > 0) & ~TERMINAL[:, None]
+    return {"visited": float(visited.sum() / ((~TERMINAL).sum() * R.shape[1])),
+            "max_error": float(np.max(np.abs(q - Q_STAR)[visited])) if visited.any() else float("inf")}
+
+
+CHECKS = {"tabular": LearningCheck("tabular_run", {"total_steps": TOTAL_STEPS}, 11, tabular_metrics,
+                                   served_gridworld(TOTAL_STEPS))}
+SEEDS = (11, 12)
+"""the graded seeds (the check runs at both)"""
+
+TABULAR_THRESHOLD = 0.12
+"""max |Q - Q*| over the visited pairs after 30,000 steps, at both graded seeds. Reference over seeds
+0-19 in the served gridworld (``python -m benchmarks.thresholds hw2_soft_q --check tabular``):
+[0.023, 0.047], median 0.031 (graded seeds 11 and 12: 0.040 and 0.030), every non-terminal pair
+visited, so the worst seed is 2.5x under the threshold. The secret relabelling of the cells does not
+change a seed's value (an exact symmetry of the given loop); the per-cell action shuffle makes each
+seed's value that of another draw of the same distribution. When the child held the gridworld:
+[0.025, 0.068], median 0.035. The soft and hard optimal Q differ by up to 0.82 here, so a hard-max
+target fails by far; soft value iteration's Q* from the public model, handed back with made-up visits,
+lands on the wrong cells: max |Q - Q*| in [0.35, 0.99] over 2,000 draws of the secret, median 0.53
+(the best constant table, 0.27)."""
+
+
+# 60 s: each seed's 30,000 steps are 30,000 round trips to the grader, which add about 10 s of CPU to
+# the check (the grading command of the reference, this test only, median of five runs on two busy
+# cores: 18.4 s of CPU served against 8.3 s with the gridworld in the child, 6.6 s of which start the
+# grader and its fork server); the test itself takes 10-17 s there, inside 60 s by 3.5x.
 @graded(points=4, visibility="hidden", timeout=60)
 def test_tabular_soft_q_learning_converges(sub, grade):
     """train_tabular: learned Q within 0.12 of the soft-optimal Q on the gridworld (two seeds)
 
-    Reference over seeds 0-19 (30,000 steps, default config): max |Q - Q*| over the visited pairs
-    in [0.025, 0.068], median 0.035 (every non-terminal pair is visited). The soft and hard optimal
-    Q differ by up to 0.82 here, so a hard-max target fails by far. Threshold 0.12.
+    Your train_tabular runs in the sandbox, but its gridworld is the grader's: the environment
+    make_env builds steps the grader's gridworld, which shows the cells under secret ids (and the
+    actions shuffled per cell) and has no model, so only what your code learns from its steps
+    counts. Tables from a run that did not take its 30,000 steps there earn nothing. The grader maps
+    the returned q and visits back to the real cells and compares q with the soft-optimal Q.
     """
-    P, R, terminal = gridworld_model(slip=0.1, step_reward=-0.1)
-    Q_star, _, _ = soft_policy_iteration(P, R, 0.9, 0.1)
     errs = []
-    for seed in (11, 12):
-        out = sub.probe("tabular_run", seed=seed, total_steps=30_000)
-        q = grade.array(out["q"], shape=R.shape, name="learned q")
-        visited = (out["visits"] > 0) & ~terminal[:, None]
-        grade.check(visited.sum() >= 0.9 * (~terminal).sum() * R.shape[1],
+    for seed in SEEDS:
+        m = CHECKS["tabular"].run(sub, grade, seed=seed)
+        grade.check(m["visited"] >= 0.9,
                     "fewer than 90% of the state-action pairs were visited: keep the epsilon-Boltzmann behaviour")
-        errs.append(float(np.max(np.abs(q - Q_star)[visited])))
-    grade.part(4, max(errs) < 0.12,
-               f"max |Q - Q*| = {max(errs):.3f} (seeds 11, 12) should be below 0.12: check the soft target, "
-               "that a time-limit truncation still bootstraps, and that terminated transitions do not")
+        errs.append(m["max_error"])
+    grade.part(4, max(errs) < TABULAR_THRESHOLD,
+               f"max |Q - Q*| = {max(errs):.3f} (seeds 11, 12) should be below {TABULAR_THRESHOLD}: check the soft "
+               "target, that a time-limit truncation still bootstraps, and that terminated transitions do not")

@@ -204,18 +204,21 @@ def train_tabular(config: TabularSoftQConfig) -> dict:
 
     Soft Q-learning is off-policy, so any behaviour that keeps visiting every pair converges to
     the soft-optimal Q; the Boltzmann policy of the current Q is the natural one (Section 3).
-    Returns the learned ``q`` and, every 1000 steps, its sup-norm error to soft value iteration
-    (NaN until :func:`soft_value_iteration` is implemented).
+    Returns the learned ``q``, the ``visits`` of each pair and, every 1000 steps, the sup-norm error
+    of ``q`` to soft value iteration on the environment's model (NaN until
+    :func:`soft_value_iteration` is implemented, and for an environment without a model: the
+    learning check's, which the grader serves without one).
     """
     rng = seed_everything(config.seed)
     env = make_env(config)
     obs, _ = seed_env(env, config.seed)
-    P, R = tabular_model(env)
-    try:  # only for the error curve: Part 3 does not depend on Part 2
-        q_star, _, _ = soft_value_iteration(P, R, config.gamma, config.alpha)
-    except NotImplementedError:
-        q_star = np.full(R.shape, np.nan)
-    S, A = R.shape
+    S, A = int(env.observation_space.n), int(env.action_space.n)
+    q_star = np.full((S, A), np.nan)
+    if hasattr(env.unwrapped, "transition_matrix"):  # only for the error curve: learning needs no model
+        try:  # nor Part 2
+            q_star, _, _ = soft_value_iteration(*tabular_model(env), config.gamma, config.alpha)
+        except NotImplementedError:
+            pass
     q = np.zeros((S, A))
     visits = np.zeros((S, A))
     errors, error_steps = [], []
