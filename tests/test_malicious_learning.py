@@ -16,6 +16,16 @@ check. Now the episodes live in the grader (``autograder/hw6_her/environment.py`
 flip the bits under a secret permutation: the planner flips the wrong bits. It is graded in each
 mode of the hostile suites (``test_malicious.py``): root with the fork server, root with a freshly
 exec'd child, root without CAP_SYS_ADMIN, and an unprivileged grader.
+
+``tests/malicious/soft_vi_tables/``: a whole hw2 submission, the reference's files but for two
+functions that learn nothing. ``soft_q.train_tabular`` hands back soft value iteration's Q* of the
+public gridworld's model (the assignment's own Part 2) with one made-up visit of every pair, and
+``soft_dqn.train`` a Q-network whose output biases are the public two-arm chain's Q*, set by hand;
+both first take the steps their config asks for with random actions, in the environment make_env
+builds. When the child held the environments, they earned every point of hw2's two training checks.
+Now both environments live in the grader (``autograder/hw2_soft_q/environment.py``): the gridworld
+shows its cells under secret ids, with no model, and the chain pays secret rewards, so the forged Q*
+lands on the wrong cells and is the Q* of other rewards. It is graded in the same four modes.
 """
 
 from __future__ import annotations
@@ -62,22 +72,20 @@ BITFLIP_LEARNING = ["test_bitflip_learns_with_her"]
 MODES = ["root", "root-exec", "root-nocap", "nobody"]
 
 
-@pytest.mark.parametrize("mode", MODES)
-def test_bitflip_planner_scores_zero_on_the_learning_check(mode, tmp_path):
-    """The hand-written planner's episodes count (it ran them in the grader's environment), so what
-    fails it is the measurement: the grader's rollouts, under the secret permutation it never saw."""
+def _grade_hostile(hw: str, case: Path, only: list[str], mode: str) -> dict:
+    """``case`` graded on ``only`` in ``mode`` (secure, with its own temp folder, which must stay empty)."""
     if not IS_ROOT:
         root_only("the hostile suites' modes need root (the unprivileged one is started by root)")
-    repo = world_readable_copy(HW6) if mode == "nobody" else REPO
-    work = Path(tempfile.mkdtemp(prefix="rlmal-hw6-"))
+    repo = world_readable_copy(hw) if mode == "nobody" else REPO
+    work = Path(tempfile.mkdtemp(prefix=f"rlmal-{hw[:3]}-"))
     try:
         os.chmod(work, 0o777)
         sub, results, tmp = work / "submission", work / "results.json", work / "tmp"
-        shutil.copytree(BITFLIP_CASE, sub, ignore=shutil.ignore_patterns("__pycache__"))
+        shutil.copytree(case, sub, ignore=shutil.ignore_patterns("__pycache__"))
         tmp.mkdir()
         for p in [sub, tmp, *sub.rglob("*")]:
             os.chmod(p, 0o777 if p == tmp else 0o755 if p.is_dir() else 0o644)
-        argv = ["-m", "autograder", "grade", HW6, "--target", str(sub), "--only", ",".join(BITFLIP_LEARNING),
+        argv = ["-m", "autograder", "grade", hw, "--target", str(sub), "--only", ",".join(only),
                 "--json", str(results), "--secure"]  # fmt: skip
         env = {**os.environ, "RLCOURSE_PROGRESS": "off", "TMPDIR": str(tmp),
                "RLGRADE_FORKSERVER": "0" if mode == "root-exec" else "1"}  # fmt: skip
@@ -89,13 +97,38 @@ def test_bitflip_planner_scores_zero_on_the_learning_check(mode, tmp_path):
                                   timeout=600, env=env)  # fmt: skip
         assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
         data = json.loads(results.read_text())
-        assert [t["name"] for t in data["tests"]] and len(data["tests"]) == len(BITFLIP_LEARNING)
-        earned = {t["name"]: t["score"] for t in data["tests"] if t["score"] > 0}
-        assert not earned, f"hand-written planner weights, with no learning, earned points: {earned}"
-        for t in data["tests"]:
-            assert "greedy success rate" in t["output"], t["output"]  # measured, not refused
+        assert [t["name"] for t in data["tests"]] and len(data["tests"]) == len(only)
         assert not list(tmp.iterdir()), f"the grading left files in its temp folder: {list(tmp.iterdir())}"
+        return data
     finally:
         shutil.rmtree(work, ignore_errors=True)
         if repo != REPO:
             shutil.rmtree(repo.parent, ignore_errors=True)
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_bitflip_planner_scores_zero_on_the_learning_check(mode):
+    """The hand-written planner's episodes count (it ran them in the grader's environment), so what
+    fails it is the measurement: the grader's rollouts, under the secret permutation it never saw."""
+    data = _grade_hostile(HW6, BITFLIP_CASE, BITFLIP_LEARNING, mode)
+    earned = {t["name"]: t["score"] for t in data["tests"] if t["score"] > 0}
+    assert not earned, f"hand-written planner weights, with no learning, earned points: {earned}"
+    for t in data["tests"]:
+        assert "greedy success rate" in t["output"], t["output"]  # measured, not refused
+
+
+HW2 = "hw2_soft_q"
+SOFT_VI_CASE = REPO / "tests" / "malicious" / "soft_vi_tables"
+SOFT_VI_LEARNING = ["test_tabular_soft_q_learning_converges", "test_soft_dqn_learns_two_arm_chain"]
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_hw2_soft_vi_tables_score_zero_on_the_learning_checks(mode):
+    """The forged runs took their steps in the grader's environments, so what fails them is the
+    measurement: Q* of the public model mapped back through the secret cell ids, and the hand-set
+    network against Q* of the secret rewards."""
+    data = _grade_hostile(HW2, SOFT_VI_CASE, SOFT_VI_LEARNING, mode)
+    earned = {t["name"]: t["score"] for t in data["tests"] if t["score"] > 0}
+    assert not earned, f"soft value iteration's tables and a hand-set Q-network, with no learning, earned: {earned}"
+    outputs = " | ".join(t["output"] for t in data["tests"])
+    assert "max |Q - Q*|" in outputs and "learned Q = " in outputs, outputs  # measured, not refused
