@@ -11,7 +11,7 @@ environment (``make_env`` of ``soft_q`` and of ``soft_dqn``, probes.py), and eve
 
 :class:`ServedGridWorld` (the tabular check) shows the child
 
-- **secret state ids**: the gridworld's 23 cells are relabelled by a permutation drawn for each
+- **secret state ids**: the gridworld's 22 cells are relabelled by a permutation drawn for each
   check from the operating system's entropy on the child's first request (the child is already
   running, and never holds the grader's memory), never sent to the child, and never the identity.
   A table computed from the public model lands on the wrong cells; the returned ``q`` and
@@ -42,8 +42,8 @@ never terminate.
 
 What the grader counts: the run is refused (the check earns nothing, with a message) unless it took
 its ``total_steps`` steps in the served environment, and a request the environment will not answer
-(a step before ``reset``, a step after the episode ended, more than ``total_steps`` steps, more
-resets than steps, a malformed action) refuses it too.
+(a step before ``reset``, a step after the episode ended, more than ``total_steps`` steps, more than
+``total_steps + 1`` resets, a malformed request or action) refuses it too.
 
 Wire format, one frame each way (``wire.exchange``), little-endian:
 
