@@ -25,6 +25,7 @@ from pathlib import Path
 import pytest
 
 from autograder.course import handouts
+from autograder.course import release as release_mod
 from autograder.course.release import ReleaseError, build, lecture_of
 from tests.gradelib import REPO, assignments
 
@@ -290,6 +291,32 @@ def test_released_tests_are_exactly_the_visible_ones(release, tmp_path):
     for hw in RELEASED:
         hidden = json.loads((release / "autograder" / hw / "hidden.json").read_text())
         assert hidden["points"] > 0 and set(hidden) == {"points", "functions"}
+
+
+def test_no_probe_of_a_hidden_test_alone_is_released(release):
+    """A probe only hidden tests name (their training drivers, their served environments' proxies)
+    stays out of the release, even when probes.py's ``__all__`` lists it; the released ``__all__``
+    names only what the released file holds."""
+    from autograder.grader import probeset
+
+    for hw in RELEASED:
+        path = release / "autograder" / hw / "probes.py"
+        named = {"visible": set(), "hidden": set()}
+        for test in sorted((REPO / "autograder" / hw).glob("test_*.py")):
+            mod = importlib.import_module(f"autograder.{hw}.{test.stem}")
+            for fn in vars(mod).values():
+                info = getattr(fn, "_graded", None)
+                if info is not None and getattr(fn, "__module__", "") == mod.__name__:
+                    named[info.visibility] |= probeset.probes_of_test(fn)
+        hidden_only = named["hidden"] - named["visible"]
+        if not path.exists():
+            continue
+        text = path.read_text()
+        held = probeset.probe_names(text) | {
+            a.asname or a.name for n in ast.parse(text).body if isinstance(n, ast.ImportFrom) for a in n.names}
+        assert not held & hidden_only, f"{hw}: the release ships probes only hidden tests name: {held & hidden_only}"
+        exported = release_mod._exports(text)
+        assert exported is None or set(exported) <= held, f"{hw}: the released __all__ names what is not there"
 
 
 def _stamp(release: Path, tmp_path: Path) -> str:

@@ -38,6 +38,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from autograder.course import handouts
+from autograder.grader import probeset
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -342,6 +343,11 @@ def visible_tests(hw: str) -> dict[str, str]:
     (tests, probes, helpers and ``__init__.py``; data files the kept code names)."""
     folder = REPO / "autograder" / hw
     sources = {p.stem: p.read_text(encoding="utf-8") for p in sorted(folder.glob("*.py"))}
+    # probes.py's ``__all__`` names every probe as a string: it must not keep the hidden tests' probes
+    # alive, so it is set aside here and written back naming only the probes that are kept
+    exported = _exports(sources["probes"]) if "probes" in sources else None
+    if exported is not None:
+        sources["probes"] = _without_exports(sources["probes"])
     helpers = {s for s in sources if s not in ("__init__", "probes") and not s.startswith("test_")}
     config = importlib.import_module(f"autograder.{hw}")
     child = {Path(rel).stem for rel in getattr(getattr(config, "SANDBOX", None), "child_files", ())}
@@ -392,10 +398,32 @@ def visible_tests(hw: str) -> dict[str, str]:
         if stem == "probes" and pr.empty:
             continue
         out[f"{stem}.py"] = pr.text
+        if stem == "probes" and exported is not None:
+            held = probeset.probe_names(pr.text) | {
+                a.asname or a.name for n in ast.parse(pr.text).body if isinstance(n, ast.ImportFrom) for a in n.names}
+            out["probes.py"] = pr.text.rstrip("\n") + f"\n\n__all__ = {[n for n in exported if n in held]!r}\n"
     for p in sorted(folder.iterdir()):  # data files only if the kept code names them
         if p.is_file() and p.suffix not in (".py", ".pyc") and any(p.name in t for t in out.values()):
             out[p.name] = p.read_bytes().decode("utf-8", "surrogateescape")
     return out
+
+
+def _exports(text: str) -> list[str] | None:
+    """The names of a module's top-level ``__all__`` list (None: it has none)."""
+    for node in ast.parse(text).body:
+        if isinstance(node, ast.Assign) and any(isinstance(t, ast.Name) and t.id == "__all__" for t in node.targets):
+            return [e.value for e in getattr(node.value, "elts", []) if isinstance(e, ast.Constant)]
+    return None
+
+
+def _without_exports(text: str) -> str:
+    """``text`` without its top-level ``__all__`` assignment (its lines blanked, so line numbers hold)."""
+    lines = text.splitlines(keepends=True)
+    for node in ast.parse(text).body:
+        if isinstance(node, ast.Assign) and any(isinstance(t, ast.Name) and t.id == "__all__" for t in node.targets):
+            for i in range(node.lineno - 1, node.end_lineno or node.lineno):
+                lines[i] = "\n"
+    return "".join(lines)
 
 
 def _top_names(text: str) -> list[str]:

@@ -11,9 +11,10 @@ environment (``make_env`` of ``soft_q`` and of ``soft_dqn``, probes.py), and eve
 
 :class:`ServedGridWorld` (the tabular check) shows the child
 
-- **secret state ids**: the gridworld's 22 cells are relabelled by a permutation drawn for each
-  check from the operating system's entropy on the child's first request (the child is already
-  running, and never holds the grader's memory), never sent to the child, and never the identity.
+- **secret state ids**: the gridworld's 22 cells are relabelled by a permutation drawn on the
+  child's first request from a generator keyed by the grader's secret key, the submission's bytes
+  and the check (``autograder/grader/keyed.py``: no child holds the key), never sent to the child,
+  and never the identity.
   A table computed from the public model lands on the wrong cells; the returned ``q`` and
   ``visits`` are mapped back before they are compared with Q*.
 - **actions shuffled per cell**: at each real cell the five action ids are permuted by a
@@ -35,7 +36,8 @@ the same tables under every permutation: the grade does not depend on the secret
 (``tests/hw2_soft_q/test_served_env.py`` checks it).
 
 :class:`ServedTwoArmChain` (the soft DQN check) keeps the chain's rewards secret: one reward per arm,
-drawn for each check from the operating system's entropy (see :meth:`ServedTwoArmChain.draw_rewards`);
+drawn for each check from the keyed generator (see :meth:`ServedTwoArmChain.draw_rewards`: the same
+submission meets the same rewards at every grading);
 the grader computes Q* for those rewards and compares the returned network's outputs with it. The
 observation is the chain's one state, zeros; episodes are truncated after ``time_limit`` steps and
 never terminate.
@@ -61,7 +63,6 @@ step       ``b"S"`` + uint8 action   gridworld: int16 shown next state, float64 
 
 from __future__ import annotations
 
-import secrets
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -145,8 +146,8 @@ class ServedGridWorld(_Counted):
         seed: the check's seed (the gridworld's generator and the action shuffle derive from it).
         slip, step_reward: the gridworld's, as the check's config (its defaults).
         episode_length: step limit of an episode (the registered id's ``TimeLimit``).
-        relabel: the state permutation ``label[s]`` (the child's id of real state ``s``); default a
-            fresh secret one, drawn on the first request. Tests pass one.
+        relabel: the state permutation ``label[s]`` (the child's id of real state ``s``); default
+            a secret one (keyed: ``secret_rng``), drawn on the first request. Tests pass one.
     """
 
     what = "gridworld"
@@ -185,9 +186,9 @@ class ServedGridWorld(_Counted):
         self.label, self.state_of = label, np.argsort(label)
 
     def _draw_label(self) -> None:
-        """A fresh permutation from the operating system's entropy (the identity is redrawn: under it
-        the public model's tables would land on the right cells)."""
-        rng = np.random.default_rng(secrets.randbits(128))
+        """A permutation from :meth:`secret_rng` (keyed to the submission; the identity is redrawn:
+        under it the public model's tables would land on the right cells)."""
+        rng = self.secret_rng()
         label = rng.permutation(self.env.n_states)
         while np.array_equal(label, np.arange(self.env.n_states)):
             label = rng.permutation(self.env.n_states)
@@ -259,7 +260,7 @@ class ServedTwoArmChain(_Counted):
         total_steps: steps the run must take here (``SoftDQNConfig.total_steps``).
         gamma, alpha: the check's (Q* depends on them).
         time_limit: steps after which every episode is truncated (none terminates).
-        rewards: the two arms' rewards; default fresh secret ones, drawn on the first request. Tests
+        rewards: the two arms' rewards; default secret ones (keyed), drawn on the first request. Tests
             pass them.
     """
 
@@ -276,7 +277,7 @@ class ServedTwoArmChain(_Counted):
             self.rewards = np.asarray(rewards, dtype=np.float64).reshape(self.n_actions)
 
     def draw_rewards(self) -> np.ndarray:
-        """Fresh rewards from the operating system's entropy: the better arm pays U(0.5, 2.5), the
+        """Secret rewards from :meth:`secret_rng` (keyed to the submission): the better arm pays U(0.5, 2.5), the
         other U(0.5, 2.5) less, in a random order.
 
         The ranges keep both of hw2's classic mistakes visible above the threshold: the gap of at most
@@ -284,7 +285,7 @@ class ServedTwoArmChain(_Counted):
         arm paying at least 0.5 keeps the soft value, which a truncation stored as termination cuts
         short, at least 1.1. Rewards whose Q* is within 0.5 of the public chain's (rewards (1, 0))
         are redrawn: that Q* is what a network set by hand without learning would hold."""
-        rng = np.random.default_rng(secrets.randbits(128))
+        rng = self.secret_rng()
         public = chain_q_star(PUBLIC_REWARDS, self.gamma, self.alpha)
         while True:
             best = rng.uniform(0.5, 2.5)

@@ -201,9 +201,8 @@ def test_secrets_are_fresh_per_check_and_never_the_identity(monkeypatch):
             self.calls += 1
             return np.arange(n) if self.calls == 1 else np.arange(n)[::-1]
 
-    monkeypatch.setattr(environment.np.random, "default_rng", Identity)
-    env = ServedGridWorld.__new__(ServedGridWorld)
-    env.env = environment.GridWorldEnv()
+    env = ServedGridWorld(10, 0)
+    monkeypatch.setattr(env, "secret_rng", Identity)
     env._draw_label()
     np.testing.assert_array_equal(env.label, np.arange(S)[::-1])  # the identity was redrawn
 
