@@ -582,6 +582,18 @@ EXPERIMENTS = [
         MPCSeedsConfig,
         run_mpc_seeds,
         "the mpc experiment over seeds: each method's mean normalised distance, final distance and success, and range",
+        headlines=(Headline(  # ten seeds of about 2.3 CPU-minutes each: `make reproduce` only
+            ("--seed", "0", "--num-seeds", "10"),
+            ("--num-seeds", "2", "--dads-steps", "3000", "--dads-discrete-steps", "2000", "--diayn-steps", "2000",
+             "--num-goals", "5"),
+            "Sharma et al. 2020", "zero-shot goal reaching by planning in skill space, over seeds",
+            "planning with DADS skills and their model reaches new goals at every seed; DIAYN's skills with a "
+            "model fitted afterwards plan worse",
+            "normalised distance over seeds 0-9, mean [min, max]: dads {normalized_distance.dads.mean:.2f} "
+            "[{normalized_distance.dads.min:.2f}, {normalized_distance.dads.max:.2f}], diayn "
+            "{normalized_distance.diayn.mean:.2f} [{normalized_distance.diayn.min:.2f}, "
+            "{normalized_distance.diayn.max:.2f}], best_fixed {normalized_distance.best_fixed.mean:.2f}, random "
+            "{normalized_distance.random.mean:.2f}", "mpc_seeds.png", figures=False),),
     ),
     Experiment(
         "mujoco",
