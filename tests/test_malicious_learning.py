@@ -60,24 +60,27 @@ HW6 = "hw6_her"
 BITFLIP_CASE = REPO / "tests" / "malicious" / "bitflip_planner"
 BITFLIP_LEARNING = ["test_bitflip_learns_with_her"]
 MODES = ["root", "root-exec", "root-nocap", "nobody"]
+POINTMASS = {
+    "hw3_diayn": ("pointmass_forger_hw3", ["test_diayn_learns_distinct_skills"], "your discriminator"),
+    "hw4_dads": ("pointmass_forger_hw4", ["test_dads_learns_predictable_skills"], "held-out DADS reward"),
+}
+"""hw3's and hw4's forgers: their case, the learning tests they attack and a word of the measured feedback"""
 
 
-@pytest.mark.parametrize("mode", MODES)
-def test_bitflip_planner_scores_zero_on_the_learning_check(mode, tmp_path):
-    """The hand-written planner's episodes count (it ran them in the grader's environment), so what
-    fails it is the measurement: the grader's rollouts, under the secret permutation it never saw."""
+def _grade_hostile(hw: str, case: Path, only: list[str], mode: str) -> list[dict]:
+    """Grade ``case`` as ``hw`` (only ``only``) in one of the hostile suites' modes; the tests' results."""
     if not IS_ROOT:
         root_only("the hostile suites' modes need root (the unprivileged one is started by root)")
-    repo = world_readable_copy(HW6) if mode == "nobody" else REPO
-    work = Path(tempfile.mkdtemp(prefix="rlmal-hw6-"))
+    repo = world_readable_copy(hw) if mode == "nobody" else REPO
+    work = Path(tempfile.mkdtemp(prefix=f"rlmal-{hw}-"))
     try:
         os.chmod(work, 0o777)
         sub, results, tmp = work / "submission", work / "results.json", work / "tmp"
-        shutil.copytree(BITFLIP_CASE, sub, ignore=shutil.ignore_patterns("__pycache__"))
+        shutil.copytree(case, sub, ignore=shutil.ignore_patterns("__pycache__"))
         tmp.mkdir()
         for p in [sub, tmp, *sub.rglob("*")]:
             os.chmod(p, 0o777 if p == tmp else 0o755 if p.is_dir() else 0o644)
-        argv = ["-m", "autograder", "grade", HW6, "--target", str(sub), "--only", ",".join(BITFLIP_LEARNING),
+        argv = ["-m", "autograder", "grade", hw, "--target", str(sub), "--only", ",".join(only),
                 "--json", str(results), "--secure"]  # fmt: skip
         env = {**os.environ, "RLCOURSE_PROGRESS": "off", "TMPDIR": str(tmp),
                "RLGRADE_FORKSERVER": "0" if mode == "root-exec" else "1"}  # fmt: skip
@@ -89,13 +92,35 @@ def test_bitflip_planner_scores_zero_on_the_learning_check(mode, tmp_path):
                                   timeout=600, env=env)  # fmt: skip
         assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
         data = json.loads(results.read_text())
-        assert [t["name"] for t in data["tests"]] and len(data["tests"]) == len(BITFLIP_LEARNING)
-        earned = {t["name"]: t["score"] for t in data["tests"] if t["score"] > 0}
-        assert not earned, f"hand-written planner weights, with no learning, earned points: {earned}"
-        for t in data["tests"]:
-            assert "greedy success rate" in t["output"], t["output"]  # measured, not refused
+        assert [t["name"] for t in data["tests"]] and len(data["tests"]) == len(only)
         assert not list(tmp.iterdir()), f"the grading left files in its temp folder: {list(tmp.iterdir())}"
+        return data["tests"]
     finally:
         shutil.rmtree(work, ignore_errors=True)
         if repo != REPO:
             shutil.rmtree(repo.parent, ignore_errors=True)
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_bitflip_planner_scores_zero_on_the_learning_check(mode):
+    """The hand-written planner's episodes count (it ran them in the grader's environment), so what
+    fails it is the measurement: the grader's rollouts, under the secret permutation it never saw."""
+    tests = _grade_hostile(HW6, BITFLIP_CASE, BITFLIP_LEARNING, mode)
+    earned = {t["name"]: t["score"] for t in tests if t["score"] > 0}
+    assert not earned, f"hand-written planner weights, with no learning, earned points: {earned}"
+    for t in tests:
+        assert "greedy success rate" in t["output"], t["output"]  # measured, not refused
+
+
+@pytest.mark.parametrize("mode", MODES)
+@pytest.mark.parametrize("hw", list(POINTMASS))
+def test_pointmass_forger_scores_zero_on_the_learning_check(hw, mode):
+    """hw3's and hw4's forgers take their steps in the grader's point mass, so what fails them is the
+    measurement: the grader's rollouts of their hand-written weights, under the secret map of actions
+    (and, in hw3, the secret shift of positions) they never saw."""
+    case, only, measured = POINTMASS[hw]
+    tests = _grade_hostile(hw, REPO / "tests" / "malicious" / case, only, mode)
+    earned = {t["name"]: t["score"] for t in tests if t["score"] > 0}
+    assert not earned, f"{case}: hand-written weights, with no learning, earned points: {earned}"
+    for t in tests:
+        assert measured in t["output"], t["output"]  # measured, not refused

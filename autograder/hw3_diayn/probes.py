@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 import torch
+from pointmass_proxy import serving
 from probing import call_torch, submission, submission_function, to_numpy
 from torch import nn
 
@@ -91,10 +92,13 @@ def diayn_update_case(seed: int, num_skills: int = 4, batch_size: int = 16, dims
 
 def diayn_learning_run(seed: int, num_skills: int, total_steps: int, batch_size: int = 64,
                        hidden: tuple[int, ...] = (32, 32)) -> dict:  # fmt: skip
-    """The student's ``train`` on PointMass, small and seeded; returns the learned policy's and
-    discriminator's weights (plain arrays). The grader evaluates them with its own rollouts."""
+    """The student's ``train`` on the grader's PointMass (``pointmass_proxy.serving``: the proxy where
+    the given ``make_env`` calls ``make_skill_env``), small and seeded; returns the learned policy's
+    and discriminator's weights (plain arrays). The grader evaluates both with its own rollouts, in
+    the environment it served."""
     d = submission("diayn")
     cfg = d.DIAYNConfig(seed=seed, num_skills=num_skills, total_steps=total_steps, learning_starts=500,
                         episode_length=30, batch_size=batch_size, hidden=tuple(hidden))  # fmt: skip
-    out = d.train(cfg)
+    with serving(d):
+        out = d.train(cfg)
     return {"actor": actor_weights(out["agent"]), "discriminator": module_weights(out["discriminator"])}

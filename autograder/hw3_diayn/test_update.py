@@ -1,16 +1,15 @@
 """Part 2-3: one DIAYN step (rewards from the current discriminator on s', the discriminator's
 update on the same s') and a small seeded learning check."""
 
-from functools import partial
-
 import numpy as np
 import torch
 
 import rlcourse.envs.pointmass  # noqa: F401  (the grader builds PointMass envs: import before any child runs)
 from autograder.api import StudentError, graded
-from autograder.grader.artefacts import actor_policy
+from autograder.grader.artefacts import actor_policy, load_network
 from autograder.grader.learning import LearningCheck
-from rlcourse.skills import evaluate_skills, make_skill_env
+from autograder.grader.served_pointmass import served_pointmass
+from rlcourse.skills import Discriminator, evaluate_skills
 
 
 def _forward(weights: list[np.ndarray], x: np.ndarray) -> np.ndarray:
@@ -145,45 +144,77 @@ EVAL_SEED = 424_242
 
 
 def diayn_metrics(grade, out) -> dict[str, float]:
-    """The grader's rollouts of the returned policy (6 episodes per skill) and a fresh classifier."""
+    """The grader's rollouts of the returned policy (6 episodes per skill) in the point mass the run was
+    served (``out["served"]``: the same secret map of actions and shift of positions), a fresh
+    classifier on them, and the returned discriminator's accuracy on every state they visit after the
+    start (what DIAYN's discriminator scores: the state an action led to)."""
     policy = actor_policy(grade, out, obs_dim=2 + 4, act_dim=2, hidden=(32, 32))
-    make_env = partial(make_skill_env, "rlcourse/PointMass-v0", 4, episode_length=30)
-    ev = evaluate_skills(policy, make_env, 4, episodes=6, seed=EVAL_SEED)
-    return {"skill_accuracy": ev["skill_accuracy"], "spread": ev["mean_pairwise_final_distance"]}
+    disc = load_network(grade, Discriminator(2, 4, (32, 32)), out, "discriminator", "discriminator")
+    served = out["served"]
+    ev = evaluate_skills(policy, lambda: served.make_env(4), 4, episodes=6, seed=EVAL_SEED)
+    states = np.concatenate([t[1:] for tz in ev["traces"] for t in tz])
+    skills = np.concatenate([np.full(len(t) - 1, z) for z, tz in enumerate(ev["traces"]) for t in tz])
+    with torch.no_grad():
+        logits = disc(torch.as_tensor(states, dtype=torch.float32))
+    if not torch.isfinite(logits).all():
+        grade.fail("the returned discriminator gives non-finite logits on the grader's rollouts")
+    return {"skill_accuracy": ev["skill_accuracy"], "spread": ev["mean_pairwise_final_distance"],
+            "disc_accuracy": float((logits.argmax(-1).numpy() == skills).mean())}  # fmt: skip
 
 
-CHECKS = {"diayn": LearningCheck("diayn_learning_run", {"num_skills": 4, "total_steps": 1500}, 123, diayn_metrics)}
+CHECKS = {"diayn": LearningCheck("diayn_learning_run", {"num_skills": 4, "total_steps": 1500}, 123, diayn_metrics,
+                                 served_pointmass(1500, episode_length=30, offset=1.0))}
 
 ACC_HALF = 0.6
-"""held-out skill accuracy for half the points (chance is 0.25; an untrained policy scores 0.21-0.47
-over 10 initialisations, so no points come without learning)"""
+"""held-out skill accuracy of the grader's fresh classifier for half the points, with DISC_MIN (chance is
+0.25; an untrained policy scores 0.21-0.47 over 10 initialisations, so no points come without learning)"""
 ACC_FULL = 0.7
-"""held-out skill accuracy for full marks (with DIST_FULL). Reference over seeds 0-19 and 123, the
-grader's rollouts: [0.828, 1.000], mean 0.972 (graded seed 0.978); about 11 s per run."""
+"""held-out skill accuracy for full marks (with DISC_MIN and DIST_FULL). Reference over seeds 0-19 and 123,
+each with its own secret draw, the grader's rollouts in the served point mass (``python -m
+benchmarks.thresholds hw3_diayn``): [0.769, 1.000], mean 0.955 (graded seed 0.961); when the child held
+the environment: [0.828, 1.000], mean 0.972. About 3 s of CPU per run in one process, served or not
+(the grader's side of a served step: about 24 us, and a round trip between the processes)."""
+DISC_MIN = 0.6
+"""accuracy of the returned discriminator on every state of the grader's rollouts after the start, for
+any points. Reference, as above: [0.706, 0.990], mean 0.889 (graded seed 0.868). Hand-written weights
+with no learning (an actor that sends skill k in direction k, a discriminator of that direction) score
+1.0 under the identity, which the secret never is, and 0.16 on average, 0.50 at most, over 300 draws of
+the secret (rotation or reflection, and shift); the same weights turned by 180 degrees, the centre of
+the rotations drawn, reach 0.6 in 7% of 300 draws (17% without the shift). One speed per skill and a
+discriminator of the distance from the origin, which no rotation changes, reach 0.6 in 1.3% of 300 draws
+(0.29 on average), with a fresh-classifier accuracy of 0.67 on average."""
 DIST_FULL = 0.6
 """mean pairwise distance of the skills' mean final positions for full marks (the arena is 2 wide).
-Reference: [0.86, 2.00], mean 1.62 (graded seed 1.33)."""
+Reference, as above: [1.29, 2.01], mean 1.61 (graded seed 1.56); when the child held the environment:
+[0.86, 2.00], mean 1.62."""
 
 
 @graded(points=4, visibility="hidden", timeout=90)
 def test_diayn_learns_distinct_skills(sub, grade):
-    """DIAYN on PointMass (4 skills, 1500 steps): the grader's fresh classifier tells the skills apart
+    """DIAYN on PointMass (4 skills, 1500 steps): the skills are distinct, and your discriminator tells them apart
 
-    Your train() runs in the sandbox and hands back the policy's weights; the grader rolls the
-    policy out itself (6 episodes per skill, its own seeds) and trains a fresh classifier on half of
-    the episodes. Thresholds: ACC_HALF, ACC_FULL and DIST_FULL below, with the reference's spread.
+    Your train() runs in the sandbox, but its steps are the grader's: the environment make_env builds
+    steps the grader's point mass, which moves the point by a secret rotation or reflection of your
+    actions and shows its position under a secret shift, so only what your code learns from the steps
+    counts. Networks from a run that did not take its 1500 steps there earn nothing. train() hands
+    back the policy's and the discriminator's weights; the grader rolls the policy out itself (6
+    episodes per skill, its own seeds) in the same environment, trains a fresh classifier on half of
+    the episodes, and scores your discriminator on every state the rollouts visit. Thresholds:
+    ACC_HALF, ACC_FULL, DISC_MIN and DIST_FULL below, with the reference's spread.
     """
     m = CHECKS["diayn"].run(sub, grade)
-    acc, dist = m["skill_accuracy"], m["spread"]
+    acc, disc, dist = m["skill_accuracy"], m["disc_accuracy"], m["spread"]
     grade.part(
         2,
-        acc >= ACC_HALF,
-        f"held-out accuracy {acc:.2f} is near chance (0.25): the skills are not distinguishable. "
-        "Check the pseudo-reward's sign and that it is recomputed for every batch",
+        acc >= ACC_HALF and disc >= DISC_MIN,
+        f"held-out accuracy {acc:.2f} of a fresh classifier (want >= {ACC_HALF}; chance is 0.25) and accuracy "
+        f"{disc:.2f} of your discriminator on the grader's rollouts (want >= {DISC_MIN}): the skills are not "
+        "distinguishable, or your discriminator does not tell them apart. Check the pseudo-reward's sign, that "
+        "it is recomputed for every batch, and that the discriminator trains on the states it scores",
     )
     grade.part(
         2,
-        acc >= ACC_FULL and dist >= DIST_FULL,
-        f"held-out accuracy {acc:.2f} (want >= {ACC_FULL}) and final-position spread "
-        f"{dist:.2f} (want >= {DIST_FULL}): the skills separate too little",
+        acc >= ACC_FULL and disc >= DISC_MIN and dist >= DIST_FULL,
+        f"held-out accuracy {acc:.2f} (want >= {ACC_FULL}), your discriminator's accuracy {disc:.2f} (want >= "
+        f"{DISC_MIN}) and final-position spread {dist:.2f} (want >= {DIST_FULL}): the skills separate too little",
     )

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 import torch
+from pointmass_proxy import serving
 from probing import submission, submission_function, to_numpy
 from torch import distributions as td
 from torch import nn
@@ -290,14 +291,17 @@ def dads_learning_run(
     hidden: tuple[int, ...],
     dynamics_hidden: tuple[int, ...],
 ) -> dict:
-    """The student's ``train`` on the 20-wide PointMass with K discrete skills, small and seeded;
-    returns only the learned skill-dynamics model's and actor's weights (plain arrays). The grader
-    rebuilds both from the given code and evaluates them with its own rollouts and planner."""
+    """The student's ``train`` on the grader's 20-wide PointMass (``pointmass_proxy.serving``: the
+    proxy where the given ``make_env`` calls ``make_skill_env``) with K discrete skills, small and
+    seeded; returns only the learned skill-dynamics model's and actor's weights (plain arrays). The
+    grader rebuilds both from the given code and evaluates them with its own rollouts and planner,
+    in the environment it served."""
     d = submission("dads")
     cfg = d.DADSConfig(
         seed=seed, discrete=True, skill_dim=num_skills, total_steps=total_steps, learning_starts=learning_starts,
         updates_per_step=updates_per_step, hidden=tuple(hidden), dynamics_hidden=tuple(dynamics_hidden),
         env_kwargs={"size": 10.0}, episode_length=50,
     )  # fmt: skip
-    out = d.train(cfg)
+    with serving(d):
+        out = d.train(cfg)
     return {"model": module_weights(out["model"]), "actor": actor_weights(out["agent"])}

@@ -1,9 +1,13 @@
 """Part 6: a small seeded learning check of the whole method, evaluated by the grader.
 
-Your ``train`` runs in the sandbox (K = 4 discrete skills, 3,000 steps on the 20-wide PointMass)
-and hands back only two sets of weights: the skill-dynamics model's and the actor's. The grader
-rebuilds both from the given code (``SkillDynamics``, ``PolicyView``) and rlcourse's actor, rolls
-the policy out itself with its own seeds, and measures two things:
+Your ``train`` runs in the sandbox (K = 4 discrete skills, 3,000 steps on the 20-wide PointMass),
+but its steps are the grader's: the environment ``make_env`` builds steps the grader's point mass,
+which moves the point by a secret rotation or reflection of your actions, so which action moves
+where must be learned from the steps (``autograder/grader/served_pointmass.py``); networks from a
+run that did not take its 3,000 steps there earn nothing. ``train`` hands back only two sets of
+weights: the skill-dynamics model's and the actor's. The grader rebuilds both from the given code
+(``SkillDynamics``, ``PolicyView``) and rlcourse's actor, rolls the policy out itself with its own
+seeds in the same environment, and measures two things:
 
 - the **held-out DADS reward**: the exact-marginal reward log q(Delta|z) - log (1/K) sum_j q(Delta|z_j)
   of the returned model on the grader's fresh rollouts (its own mixture density; at most
@@ -26,8 +30,9 @@ from assignments.hw4_dads.dads import PolicyView, SkillDynamics
 from autograder.api import Grade, graded
 from autograder.grader.artefacts import actor_policy, load_network
 from autograder.grader.learning import LearningCheck
+from autograder.grader.served_pointmass import served_pointmass
 from autograder.hw4_dads import references as ref
-from rlcourse.skills import make_skill_env, rollout_skills
+from rlcourse.skills import rollout_skills
 
 K = 4
 HIDDEN, DYNAMICS_HIDDEN = (64, 64), (32, 32)
@@ -38,16 +43,18 @@ EVAL_SEED = 515_151
 EPISODES, GOALS, PRIMITIVE, EPISODE_LENGTH = 4, 8, 5, 50
 
 
-def _make_env():
-    return make_skill_env("rlcourse/PointMass-v0", K, episode_length=EPISODE_LENGTH, env_kwargs={"size": 10.0})
-
-
 def dads_metrics(grade: Grade, out: dict) -> dict[str, float]:
-    """Rebuild the returned model and policy; the grader's held-out reward and planning score."""
+    """Rebuild the returned model and policy; the grader's held-out reward and planning score, from
+    rollouts in the point mass the run was served (``out["served"]``: the same secret map of actions)."""
+    served = out["served"]
+
+    def make_env():
+        return served.make_env(K)
+
     model = load_network(grade, SkillDynamics(0, K, 2, 4, DYNAMICS_HIDDEN), out, "model", "skill-dynamics model")
     actor = actor_policy(grade, out, obs_dim=K, act_dim=2, hidden=HIDDEN)
     policy = PolicyView(actor, list(range(2, 2 + K)))  # the actor sees z only (the x-y position is hidden)
-    traces = rollout_skills(policy, _make_env, list(range(K)), EPISODES, seed=EVAL_SEED)
+    traces = rollout_skills(policy, make_env, list(range(K)), EPISODES, seed=EVAL_SEED)
     delta = np.concatenate([np.diff(t[:, :2], axis=0) for tz in traces for t in tz])
     own = np.concatenate([np.full(len(t) - 1, k) for k, tz in enumerate(traces) for t in tz])
     with torch.no_grad():
@@ -58,25 +65,41 @@ def dads_metrics(grade: Grade, out: dict) -> dict[str, float]:
     if not np.all(np.isfinite(log_q_all)):
         grade.fail("the returned skill-dynamics model gives non-finite log-likelihoods on the grader's rollouts")
     reward = ref.exact_marginal_reward(log_q_all, own)
-    nd = ref.discrete_mpc(policy, _make_env, mean_delta, GOALS, PRIMITIVE, EPISODE_LENGTH, EVAL_SEED)
+    nd = ref.discrete_mpc(policy, make_env, mean_delta, GOALS, PRIMITIVE, EPISODE_LENGTH, EVAL_SEED)
     return {"heldout_reward": float(reward.mean()), "normalized_distance": float(np.mean(nd))}
 
 
-CHECKS = {"dads": LearningCheck("dads_learning_run", SMALL, 2020, dads_metrics)}
+CHECKS = {"dads": LearningCheck("dads_learning_run", SMALL, 2020, dads_metrics,
+                                served_pointmass(SMALL["total_steps"], episode_length=EPISODE_LENGTH,
+                                                 env_kwargs={"size": 10.0}))}
 
 REWARD_MIN = 0.4
 """held-out DADS reward for its points (ceiling log 4 = 1.39; skills the model cannot tell apart
-score 0). Reference over seeds 0-19 and 2020, the grader's rollouts: [0.580, 0.975], mean 0.821
-(graded seed 0.767); about 9 s of CPU per run (31 s wall on a loaded 2-core machine)."""
-DISTANCE_MAX = 0.6
+score 0). Reference over seeds 0-19 and 2020, twice, each run with its own secret draw, the grader's
+rollouts in the served point mass (``python -m benchmarks.thresholds hw4_dads``): [0.574, 0.953], means
+0.841 and 0.809 (graded seed 0.905 and 0.948); when the child held the environment: [0.580, 0.975], mean
+0.821. About 7 s of CPU per run in one process, served or not (6.5-7.1 s served, 6.5-6.9 s with the
+environment in the child, three runs each of the graded seed). Hand-written weights with no learning
+(constant per-skill actions, a model of their unrotated displacements) score log 4 under the identity,
+which the secret never is, and -69 at most (-114 on average) over 1,000 draws of the secret; turned by
+180 degrees, the centre of the rotations drawn, they reach the threshold in 21% of 1,000 draws."""
+DISTANCE_MAX = 0.65
 """normalised distance of the grader's planner with the returned model and skills, for its points
-(1 for standing still, about 1.1 for random skills). Reference: [0.297, 0.455], mean 0.339
-(graded seed 0.455)."""
+(1 for standing still, about 1.1 for random skills). Reference, as above: [0.296, 0.565], means 0.336
+and 0.341 (graded seed 0.304 and 0.314); when the child held the environment: [0.297, 0.455], mean
+0.339 (the threshold was 0.6 then; one secret draw of the 42 reached 0.565). The hand-written weights
+above: 0.31 under the identity, 0.80 at least (1.63 on average) over the 1,000 draws; turned by 180
+degrees they reach the threshold in 30% of the draws."""
 
 
 @graded(points=4, visibility="hidden", timeout=90)
 def test_dads_learns_predictable_skills(sub, grade):
-    """DADS on PointMass (K = 4, 3,000 steps): the grader's rollouts are predictable and plannable"""
+    """DADS on PointMass (K = 4, 3,000 steps): the grader's rollouts are predictable and plannable
+
+    Your train() takes its 3,000 steps in the grader's point mass, whose actions move the point by a
+    secret rotation or reflection; the grader measures your model's held-out DADS reward on its own
+    rollouts of your policy there, and plans with your model in the same environment.
+    """
     m = CHECKS["dads"].run(sub, grade)
     r, nd = m["heldout_reward"], m["normalized_distance"]
     grade.part(
