@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import json
 import os
+import secrets
 import shutil
 import subprocess
 import sys
@@ -30,6 +31,7 @@ from pathlib import Path
 
 import pytest
 
+from autograder.grader import keyed
 from tests.gradelib import REPO, root_only, run_as_nobody
 from tests.test_malicious import IS_ROOT, NO_SYS_ADMIN, world_readable_copy
 
@@ -85,6 +87,8 @@ def _grade_hostile(hw: str, case: Path, only: list[str], mode: str) -> list[dict
         env = {**os.environ, "RLCOURSE_PROGRESS": "off", "TMPDIR": str(tmp),
                "RLGRADE_FORKSERVER": "0" if mode == "root-exec" else "1"}  # fmt: skip
         if mode == "nobody":
+            # uid 65534 cannot write the key file into the root-owned copy: its key comes from the environment
+            env[keyed.KEY_ENV] = secrets.token_hex(keyed.KEY_BYTES)
             proc = run_as_nobody(argv, cwd=repo, env=env, timeout=600)
         else:
             pre = NO_SYS_ADMIN if mode == "root-nocap" else []
@@ -93,7 +97,10 @@ def _grade_hostile(hw: str, case: Path, only: list[str], mode: str) -> list[dict
         assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
         data = json.loads(results.read_text())
         assert [t["name"] for t in data["tests"]] and len(data["tests"]) == len(only)
-        assert not list(tmp.iterdir()), f"the grading left files in its temp folder: {list(tmp.iterdir())}"
+        # the grader's own torch leaves its compiler cache folder there on importing torch._dynamo (every
+        # optimizer does: hw3's fresh classifier trains with Adam in the grader); nothing else may stay
+        left = [p for p in tmp.iterdir() if not (p.is_dir() and p.name.startswith("torchinductor_"))]
+        assert not left, f"the grading left files in its temp folder: {left}"
         return data["tests"]
     finally:
         shutil.rmtree(work, ignore_errors=True)
