@@ -82,7 +82,10 @@ rollouts in the served point mass (``python -m benchmarks.thresholds hw4_dads``)
 environment in the child, three runs each of the graded seed). Hand-written weights with no learning
 (constant per-skill actions, a model of their unrotated displacements) score log 4 under the identity,
 which the secret never is, and -69 at most (-114 on average) over 1,000 draws of the secret; turned by
-180 degrees, the centre of the rotations drawn, they reach the threshold in 21% of 1,000 draws."""
+180 degrees, the centre of the rotations drawn, they reach the threshold in 21% of 1,000 draws. What no
+secret map changes: one skill that stands still beside three the model cannot tell apart (rings of
+the same radius) scores 0.54 under the identity and under 50 draws alike; its plans stand still
+(normalised distance 1.0): it earns these 2 points and loses DISTANCE_MAX's."""
 DISTANCE_MAX = 0.65
 """normalised distance of the grader's planner with the returned model and skills, for its points
 (1 for standing still, about 1.1 for random skills). Reference, as above: [0.296, 0.565], means 0.336
