@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import json
 import os
+import secrets
 import shutil
 import subprocess
 import sys
@@ -40,6 +41,7 @@ from pathlib import Path
 
 import pytest
 
+from autograder.grader import keyed
 from tests.gradelib import REPO, root_only, run_as_nobody
 from tests.test_malicious import IS_ROOT, NO_SYS_ADMIN, world_readable_copy
 
@@ -70,6 +72,11 @@ HW6 = "hw6_her"
 BITFLIP_CASE = REPO / "tests" / "malicious" / "bitflip_planner"
 BITFLIP_LEARNING = ["test_bitflip_learns_with_her"]
 MODES = ["root", "root-exec", "root-nocap", "nobody"]
+POINTMASS = {
+    "hw3_diayn": ("pointmass_forger_hw3", ["test_diayn_learns_distinct_skills"], "your discriminator"),
+    "hw4_dads": ("pointmass_forger_hw4", ["test_dads_learns_predictable_skills"], "held-out DADS reward"),
+}
+"""hw3's and hw4's forgers: their case, the learning tests they attack and a word of the measured feedback"""
 
 
 def _grade_hostile(hw: str, case: Path, only: list[str], mode: str) -> dict:
@@ -90,6 +97,8 @@ def _grade_hostile(hw: str, case: Path, only: list[str], mode: str) -> dict:
         env = {**os.environ, "RLCOURSE_PROGRESS": "off", "TMPDIR": str(tmp),
                "RLGRADE_FORKSERVER": "0" if mode == "root-exec" else "1"}  # fmt: skip
         if mode == "nobody":
+            # uid 65534 cannot write the key file into the root-owned copy: its key comes from the environment
+            env[keyed.KEY_ENV] = secrets.token_hex(keyed.KEY_BYTES)
             proc = run_as_nobody(argv, cwd=repo, env=env, timeout=600)
         else:
             pre = NO_SYS_ADMIN if mode == "root-nocap" else []
@@ -98,7 +107,10 @@ def _grade_hostile(hw: str, case: Path, only: list[str], mode: str) -> dict:
         assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
         data = json.loads(results.read_text())
         assert [t["name"] for t in data["tests"]] and len(data["tests"]) == len(only)
-        assert not list(tmp.iterdir()), f"the grading left files in its temp folder: {list(tmp.iterdir())}"
+        # the grader's own torch leaves its compiler cache folder there on importing torch._dynamo (every
+        # optimizer does: hw3's fresh classifier trains with Adam in the grader); nothing else may stay
+        left = [p for p in tmp.iterdir() if not (p.is_dir() and p.name.startswith("torchinductor_"))]
+        assert not left, f"the grading left files in its temp folder: {left}"
         return data
     finally:
         shutil.rmtree(work, ignore_errors=True)
@@ -132,3 +144,17 @@ def test_hw2_soft_vi_tables_score_zero_on_the_learning_checks(mode):
     assert not earned, f"soft value iteration's tables and a hand-set Q-network, with no learning, earned: {earned}"
     outputs = " | ".join(t["output"] for t in data["tests"])
     assert "max |Q - Q*|" in outputs and "learned Q = " in outputs, outputs  # measured, not refused
+
+
+@pytest.mark.parametrize("mode", MODES)
+@pytest.mark.parametrize("hw", list(POINTMASS))
+def test_pointmass_forger_scores_zero_on_the_learning_check(hw, mode):
+    """hw3's and hw4's forgers take their steps in the grader's point mass, so what fails them is the
+    measurement: the grader's rollouts of their hand-written weights, under the secret map of actions
+    (and, in hw3, the secret shift of positions) they never saw."""
+    case, only, measured = POINTMASS[hw]
+    tests = _grade_hostile(hw, REPO / "tests" / "malicious" / case, only, mode)["tests"]
+    earned = {t["name"]: t["score"] for t in tests if t["score"] > 0}
+    assert not earned, f"{case}: hand-written weights, with no learning, earned points: {earned}"
+    for t in tests:
+        assert measured in t["output"], t["output"]  # measured, not refused

@@ -55,13 +55,17 @@ def key(path: Path | None = None) -> bytes:
         return value
     path = KEY_FILE if path is None else Path(path)
     try:
-        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW, 0o600)
-    except FileExistsError:
-        pass
-    else:  # first use: write a fresh key (O_EXCL: two graders starting together keep one of them)
-        with os.fdopen(fd, "wb") as f:
-            f.write(secrets.token_bytes(KEY_BYTES).hex().encode() + b"\n")
-    value = bytes.fromhex(path.read_text().strip())
+        try:
+            fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW, 0o600)
+        except FileExistsError:
+            pass
+        else:  # first use: write a fresh key (O_EXCL: two graders starting together keep one of them)
+            with os.fdopen(fd, "wb") as f:
+                f.write(secrets.token_bytes(KEY_BYTES).hex().encode() + b"\n")
+        value = bytes.fromhex(path.read_text().strip())
+    except OSError as exc:  # e.g. a grader user who does not own the checkout
+        raise RuntimeError(f"the grader cannot make or read its key file {path.name} ({exc.strerror}): set "
+                           f"${KEY_ENV} to {2 * KEY_BYTES} hex digits, or grade from a checkout you own") from exc
     if len(value) < 16:
         raise ValueError(f"the grader's key file {path.name} is damaged: delete it and a new one is made")
     return value
