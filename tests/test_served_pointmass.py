@@ -294,3 +294,28 @@ def test_the_hostile_forgers_fail_under_the_secret_map():
         assert hw3_metrics(q, c)["disc_accuracy"] < t3.DISC_MIN
         m4 = hw4_metrics(q)
         assert m4["heldout_reward"] < t4.REWARD_MIN and m4["normalized_distance"] > t4.DISTANCE_MAX
+
+
+def test_a_standing_still_forger_earns_no_reward_points(monkeypatch):
+    """One skill that stands still beside three the model cannot tell apart scores a held-out reward of
+    0.54 under every secret map (measured: the docstring of hw4's REWARD_MIN) with plans that stand still
+    (normalised distance 1.0); the reward's points also need plans that move (USABLE_MAX)."""
+    from autograder.hw4_dads import test_learning as t4
+
+    class Measured:
+        def __init__(self, metrics):
+            self.metrics = metrics
+
+        def run(self, sub, grade):
+            return self.metrics
+
+    def points(reward, distance):
+        monkeypatch.setitem(t4.CHECKS, "dads", Measured({"heldout_reward": reward, "normalized_distance": distance}))
+        grade = Grade(4.0)
+        t4.test_dads_learns_predictable_skills(None, grade)
+        return grade.score(), " ".join(grade.feedback())
+
+    score, feedback = points(0.54, 1.0)
+    assert score == 0 and "standing still" in feedback
+    assert points(0.574, 0.565)[0] == 4  # the reference's worst of each, both within
+    assert points(0.54, 0.8)[0] == 2  # usable plans but not good enough ones: the reward's points only

@@ -85,7 +85,11 @@ which the secret never is, and -69 at most (-114 on average) over 1,000 draws of
 180 degrees, the centre of the rotations drawn, they reach the threshold in 21% of 1,000 draws. What no
 secret map changes: one skill that stands still beside three the model cannot tell apart (rings of
 the same radius) scores 0.54 under the identity and under 50 draws alike; its plans stand still
-(normalised distance 1.0): it earns these 2 points and loses DISTANCE_MAX's."""
+(normalised distance 1.0): so these 2 points also need plans that move (USABLE_MAX)."""
+USABLE_MAX = 0.9
+"""normalised distance below which the skills count as usable for REWARD_MIN's points: a predictable
+skill that stands still is predictable under any secret map, so the held-out reward alone can be had
+without learning (the 0.54 above, whose plans score 1.0). The reference's worst is 0.565."""
 DISTANCE_MAX = 0.65
 """normalised distance of the grader's planner with the returned model and skills, for its points
 (1 for standing still, about 1.1 for random skills). Reference, as above: [0.296, 0.565], means 0.336
@@ -105,12 +109,17 @@ def test_dads_learns_predictable_skills(sub, grade):
     """
     m = CHECKS["dads"].run(sub, grade)
     r, nd = m["heldout_reward"], m["normalized_distance"]
+    still = "" if nd <= USABLE_MAX else (
+        f"; and the planner with your skills gets no closer than standing still would (normalised distance "
+        f"{nd:.2f} > {USABLE_MAX}): skills that stand still are predictable without learning, so the reward's "
+        "points also need skills that move")
     grade.part(
         2,
-        r >= REWARD_MIN,
+        r >= REWARD_MIN and nd <= USABLE_MAX,
         f"the held-out DADS reward of the grader's rollouts under your model is {r:.2f} (want >= {REWARD_MIN}; "
-        "at most log 4 = 1.39): the skills are not both distinct and predictable. Check the reward's sign, that "
-        "it is recomputed with the current model for every batch, and that the model learns Delta = o(s') - o(s)",
+        f"at most log 4 = 1.39){still}. If the reward is low, the skills are not both distinct and predictable: "
+        "check the reward's sign, that it is recomputed with the current model for every batch, and that the "
+        "model learns Delta = o(s') - o(s)",
     )
     grade.part(
         2,
