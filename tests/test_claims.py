@@ -76,10 +76,14 @@ def test_a_changed_number_fails(tmp_path: Path) -> None:
 
 def test_a_missing_run_or_key_fails(tmp_path: Path) -> None:
     doc = tmp_path / "note.md"
+    run = json.loads((claims.FIGURES / "hw4_dads" / "mpc" / "metrics.json").read_text())
+    per_goal = run["per_goal"]["dads"]["normalized_distance"]
     doc.write_text("DADS 0.28<!-- run: hw4_dads/mpc normalized_distance.dadz -->, "
                    "DIAYN 0.51<!-- run: hw4_dads/no_such_run normalized_distance.diayn -->, "
-                   "range 0.2–0.3<!-- run: hw4_dads/mpc per_goal.dads.normalized_distance range -->, "
-                   "scaled 30%<!-- run: hw4_dads/mpc success_rate.diayn *100 -->\n")  # fmt: skip
+                   f"range {min(per_goal):.1f}–{max(per_goal):.1f}"
+                   "<!-- run: hw4_dads/mpc per_goal.dads.normalized_distance range -->, "
+                   f"scaled {100 * run['success_rate']['diayn']:.0f}%"
+                   "<!-- run: hw4_dads/mpc success_rate.diayn *100 -->\n")  # fmt: skip
     count, problems = claims.check([doc], repo=tmp_path)
     assert count == 4
     assert any("'dadz'" in p for p in problems), problems
