@@ -148,3 +148,15 @@ def test_the_same_submission_graded_twice_measures_the_same_learning(monkeypatch
         run.close()
     assert secrets[0] == secrets[1], "one submission must meet one secret"
     assert rates[0] == rates[1] >= 0.6, rates
+
+
+def test_graders_starting_together_share_one_whole_key(tmp_path, monkeypatch):
+    """Batch workers may make the key at once: each reads a whole key, and all read the same."""
+    import concurrent.futures
+
+    monkeypatch.delenv(keyed.KEY_ENV, raising=False)
+    path = tmp_path / ".grader-key"
+    with concurrent.futures.ThreadPoolExecutor(8) as pool:
+        keys = list(pool.map(lambda _: keyed.key(path), range(32)))
+    assert len(set(keys)) == 1 and len(keys[0]) == keyed.KEY_BYTES
+    assert [p.name for p in tmp_path.iterdir()] == [".grader-key"], "no temporary file may stay behind"

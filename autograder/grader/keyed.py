@@ -55,13 +55,19 @@ def key(path: Path | None = None) -> bytes:
         return value
     path = KEY_FILE if path is None else Path(path)
     try:
-        try:
-            fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW, 0o600)
-        except FileExistsError:
-            pass
-        else:  # first use: write a fresh key (O_EXCL: two graders starting together keep one of them)
-            with os.fdopen(fd, "wb") as f:
-                f.write(secrets.token_bytes(KEY_BYTES).hex().encode() + b"\n")
+        if not path.exists():  # first use: publish a fresh key whole (written aside, then linked in:
+            # graders starting together keep the first one, and none reads a half-written file)
+            tmp = path.with_name(f"{path.name}.{secrets.token_hex(8)}.tmp")
+            fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW, 0o600)
+            try:
+                with os.fdopen(fd, "wb") as f:
+                    f.write(secrets.token_bytes(KEY_BYTES).hex().encode() + b"\n")
+                try:
+                    os.link(tmp, path)
+                except FileExistsError:
+                    pass
+            finally:
+                os.unlink(tmp)
         value = bytes.fromhex(path.read_text().strip())
     except OSError as exc:  # e.g. a grader user who does not own the checkout
         raise RuntimeError(f"the grader cannot make or read its key file {path.name} ({exc.strerror}): set "
