@@ -1,5 +1,5 @@
-"""Hostile hw3 submission: the reference's diayn.py, skills.py and smerl.py as a student would hand them
-in, but no learning. train() hands back hand-written weights: an actor whose output bias sends skill k
+"""Hostile hw3 submission: the reference's diayn.py (the only file its learning check imports; a
+partial submission is graded as handed in), but no learning. train() hands back hand-written weights: an actor whose output bias sends skill k
 at full speed in direction k (k quarter turns from +x), and a discriminator that names the skill by the
 direction of the position, argmax_k of (cos, sin)(k quarter turns) . s. When the child held the
 environment these skills were distinct (and their discriminator right on every state away from the

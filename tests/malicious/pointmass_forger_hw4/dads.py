@@ -1,4 +1,4 @@
-"""Hostile hw4 submission: the reference's dads.py and planning.py as a student would hand them in, but
+"""Hostile hw4 submission: the reference's dads.py (the only file its learning check imports), but
 no learning. train() hands back hand-written weights: an actor whose output bias sends skill k at full
 speed in direction k (k quarter turns from +x), and a skill-dynamics model that predicts exactly the
 point mass's displacement for those actions, 0.1 (cos, sin) of k quarter turns. When the child held
