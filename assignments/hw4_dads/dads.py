@@ -523,6 +523,25 @@ def dads_update(
 # ---- given: the reward with prior draws shared by the batch (DADSConfig.shared_prior_draws) ----
 
 
+def mixture_log_prob_table(logits: torch.Tensor, means: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """Your ``mixture_log_prob`` of every target under every mixture: (L, C), (L, C, d), (B, d) -> (L, B).
+
+    Entry (i, j) is log sum_c pi_ic N(y_j; mu_ic, I), the density ``mixture_log_prob`` gives row j
+    against mixture i. Written with ||y - mu||^2 = |y|^2 - 2 y.mu + |mu|^2, the L x C x B squared
+    distances become one matrix product instead of L x B copies of the mixtures (the reward's cost
+    on the Ant, ``python -m benchmarks.ant_throughput``); float64 inside, so the expansion loses
+    nothing to cancellation where |y| and |mu| are large and close.
+    """
+    num, c, d = means.shape
+    mu = means.reshape(num * c, d).double()
+    y = target.double()
+    log_w = F.log_softmax(logits.double(), dim=-1).reshape(num * c)
+    # log w_ic - |mu_ic|^2 / 2 + y_j . mu_ic, then the terms of y alone: (L*C, B) -> (L, B)
+    scores = torch.addmm((log_w - 0.5 * mu.pow(2).sum(-1)).unsqueeze(1), mu, y.T)
+    table = torch.logsumexp(scores.view(num, c, -1), dim=1) - 0.5 * y.pow(2).sum(-1) - 0.5 * d * LOG_2PI
+    return table.to(target.dtype)
+
+
 @torch.no_grad()
 def shared_draw_reward(
     model: SkillDynamics,
@@ -536,23 +555,18 @@ def shared_draw_reward(
 
     Only for a model that sees z alone (the x-y prior, ``model.input_dim == 0``): q(Delta | z_i)
     then does not depend on the transition's state, so the network runs on the L draws once and
-    your ``mixture_log_prob`` scores every transition's Delta under each of them. For each
-    transition the z_i are still L independent draws from p(z) (your ``sample_skills``), so its
-    Monte-Carlo estimate of the marginal is as unbiased as with fresh draws; only the batch's
-    estimates share their noise. The cost drops from L x B network rows to L.
+    ``mixture_log_prob_table`` scores every transition's Delta under each of them (the own skill's
+    log q is your ``mixture_log_prob``, through ``model.log_prob``). For each transition the z_i are
+    still L independent draws from p(z) (your ``sample_skills``), so its Monte-Carlo estimate of the
+    marginal is as unbiased as with fresh draws; only the batch's estimates share their noise. The
+    cost drops from L x B network rows to L.
     """
     if model.input_dim:
         raise ValueError("shared prior draws need a model of z alone (the x-y prior: s~ has no columns)")
-    num, batch = int(num_samples), z.shape[0]
+    num = int(num_samples)
     alt = torch.as_tensor(sample_skills(rng, num, model.skill_dim, False), dtype=z.dtype)  # (L, D), shared
     logits, means = model(s_tilde.new_zeros((num, 0)), alt)  # (L, C), (L, C, d)
-    target = model.normalize_target(delta)  # (B, d)
-    c, d = means.shape[1], means.shape[2]
-    log_q_alt = mixture_log_prob(
-        logits.unsqueeze(1).expand(num, batch, c).reshape(num * batch, c),
-        means.unsqueeze(1).expand(num, batch, c, d).reshape(num * batch, c, d),
-        target.unsqueeze(0).expand(num, batch, d).reshape(num * batch, d),
-    ).reshape(num, batch)
+    log_q_alt = mixture_log_prob_table(logits, means, model.normalize_target(delta))  # (L, B)
     return dads_reward(model.log_prob(s_tilde, z, delta), log_q_alt)
 
 

@@ -212,13 +212,17 @@ def skill_update(
 ) -> dict[str, float]:
     """One step on a replay batch: relabel, SAC, discriminator (DIAYN's Algorithm 1; App. F.3).
 
-    1. ``x = features(s')`` of the next states (the observation without its one-hot skill);
+    1. ``x = features(s')`` of the next states (the observation without its one-hot skill), read from
+       the batch's ``features`` when the replay stored them (an encoder's: ``train``);
     2. the reward of the current discriminator at ``x`` and one ``agent.update`` with it;
     3. one cross-entropy step of the classifier (reverse) or one ``forward_mi_mean_update`` of the
        means (forward) on the same ``x``. Before the first forward step the means are placed at the
        first K states of the batch (a uniformly drawn batch: K random visited states).
     """
-    x = features(as_tensor(batch["next_obs"])[:, :-num_skills])
+    if "features" in batch:  # computed once per stored row (the replay of train(), for an encoder's features)
+        x = as_tensor(batch["features"])
+    else:
+        x = features(as_tensor(batch["next_obs"])[:, :-num_skills])
     skill = torch.as_tensor(batch["skill"], dtype=torch.long)
     if isinstance(model, ForwardModel) and not model.ready:
         model.means.copy_(x[:num_skills])
@@ -244,6 +248,17 @@ def skill_of(step: Step) -> dict:
     return {"skill": step.info["skill"]}
 
 
+def skill_and_placeholder(step: Step, dim: int) -> dict:
+    """The skill, and the features' placeholder that the replay fills in (``next_state_features``)."""
+    return {"skill": step.info["skill"], "features": np.full(dim, np.nan, dtype=np.float32)}
+
+
+@torch.no_grad()
+def next_state_features(features: FeatureMap, rows: dict[str, np.ndarray], num_skills: int) -> dict[str, np.ndarray]:
+    """``features(s')`` of stored rows (the observation without its one-hot skill), for the replay."""
+    return {"features": features(torch.as_tensor(rows["next_obs"])[:, :-num_skills]).numpy()}
+
+
 def train(config: SkillSACConfig, features: FeatureMap | None = None, env: gym.Env | None = None) -> dict:
     """Learn ``config.num_skills`` skills with SAC; the discriminator sees ``features`` (default: the whole state).
 
@@ -263,7 +278,18 @@ def train(config: SkillSACConfig, features: FeatureMap | None = None, env: gym.E
         log_p_z = torch.full((k,), -float(np.log(k)))
         update = partial(skill_update, agent, features=fmap, model=model, optimizer=optimizer, num_skills=k,
                          log_p_z=log_p_z, mean_lr=config.mean_lr)  # fmt: skip
-        return Learner(agent, update=update, extra_fields={"skill": ((), np.int64)}, extras=skill_of,
+        fields: dict[str, Any] = {"skill": ((), np.int64)}
+        extras, replay = skill_of, None
+        if fmap.encoder is not None:
+            # a frozen encoder's features of s' never change: each stored row's are computed once, when
+            # the next batch is sampled, not on every batch that draws it (a quarter of the Ant skill
+            # phase's update cost; python -m benchmarks.ant_throughput)
+            fields["features"] = (fmap.dim,)
+            extras = partial(skill_and_placeholder, dim=fmap.dim)
+            replay = sac.DeferredReplay(config.buffer_size, env.observation_space.shape[0],
+                                        int(np.prod(env.action_space.shape)), fields, extras,
+                                        fill=partial(next_state_features, fmap, num_skills=k))  # fmt: skip
+        return Learner(agent, update=update, extra_fields=fields, extras=extras, replay=replay,
                        results=lambda: {"discriminator": model, "features": fmap},
                        desc=f"{config.objective} MI, K={k}")  # fmt: skip
 

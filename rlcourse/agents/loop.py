@@ -152,6 +152,42 @@ class TransitionReplay:
         return self.buffer.sample_tensors(batch_size, rng)
 
 
+class DeferredReplay(TransitionReplay):
+    """The default replay with fields that are computed from the stored rows, not per step: when a
+    batch is about to be sampled, ``fill(rows)`` gets the rows stored since the previous sample (a
+    dict of arrays, oldest first) and returns ``{field: values}`` for them, in one batched call.
+
+    For a frozen function of a transition that every update would otherwise recompute on its whole
+    batch (hw7's distilled features of s'): each row is computed once, a few rows per update. The
+    deferred fields must be declared in ``extra_fields``; ``extras`` stores any placeholder there
+    (NaN). Nothing reads a row before the sample that fills it.
+    """
+
+    def __init__(self, *args: Any, fill: Callable[[dict[str, np.ndarray]], dict[str, np.ndarray]], **kwargs: Any):
+        super().__init__(*args, **kwargs)
+        if self.episode_extras is not None:
+            raise ValueError("a deferred replay stores each step at once: it takes no episode_extras")
+        self.fill_fields = fill
+        self.unfilled = 0
+
+    def store(self, step: Step) -> None:
+        super().store(step)
+        self.unfilled += 1
+
+    def fill(self) -> None:
+        """Compute the deferred fields of the rows stored since the last fill (the newest ones)."""
+        n = min(self.unfilled, len(self.buffer))
+        if n:
+            idx = (self.buffer.pos - n + np.arange(n)) % self.buffer.capacity
+            for name, values in self.fill_fields(self.buffer.get(idx)).items():
+                self.buffer.data[name][idx] = values
+        self.unfilled = 0
+
+    def sample(self, batch_size: int, rng: np.random.Generator) -> dict:
+        self.fill()
+        return super().sample(batch_size, rng)
+
+
 @dataclass
 class Learner:
     """What one algorithm brings to :func:`train`: its agent, and what differs from plain SAC.

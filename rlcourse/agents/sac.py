@@ -79,6 +79,7 @@ from rlcourse.agents.core import (
     temperature_loss,
 )
 from rlcourse.agents.loop import (
+    DeferredReplay,
     Learner,
     Replay,
     SACTrainConfig,
@@ -93,10 +94,10 @@ from rlcourse.agents.loop import (
 from rlcourse.agents.optim import FlatAdam, ScalarAdam, flatten_parameters
 
 __all__ = [
-    "INPUT_CLIP", "ActorPolicy", "AgentView", "ColumnView", "EnsembleLinear", "EnsembleQ", "FlatAdam", "Learner",
-    "Replay", "SACAgent", "SACConfig", "SACTrainConfig", "ScalarAdam", "Step", "TanhGaussianActor",
-    "TransitionReplay", "actor_loss", "actor_weights", "as_float32", "critic_loss", "evaluate_returns",
-    "flatten_parameters", "load_weights", "make_agent", "make_env", "module_weights", "sac_learner",
-    "sample_tanh_gaussian", "soft_q_target", "tanh_gaussian_log_prob", "tanh_log_det_jacobian", "temperature_loss",
-    "train",
+    "INPUT_CLIP", "ActorPolicy", "AgentView", "ColumnView", "DeferredReplay", "EnsembleLinear", "EnsembleQ",
+    "FlatAdam", "Learner", "Replay", "SACAgent", "SACConfig", "SACTrainConfig", "ScalarAdam", "Step",
+    "TanhGaussianActor", "TransitionReplay", "actor_loss", "actor_weights", "as_float32", "critic_loss",
+    "evaluate_returns", "flatten_parameters", "load_weights", "make_agent", "make_env", "module_weights",
+    "sac_learner", "sample_tanh_gaussian", "soft_q_target", "tanh_gaussian_log_prob", "tanh_log_det_jacobian",
+    "temperature_loss", "train",
 ]  # fmt: skip

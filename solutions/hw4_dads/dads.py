@@ -567,6 +567,21 @@ def dads_update(
 # ---- given: the reward with prior draws shared by the batch (DADSConfig.shared_prior_draws) ----
 
 
+def mixture_log_prob_table(logits: torch.Tensor, means: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """The reference ``mixture_log_prob`` of every target under every mixture: (L, C), (L, C, d),
+    (B, d) -> (L, B).
+
+    Entry (i, j) is log sum_c pi_ic N(y_j; mu_ic, I), row j against mixture i, by broadcasting
+    instead of L x B copies of the mixtures and the targets: the same operations on the same
+    numbers, so the same values bit for bit, at less than half the cost (the reward's share of an
+    Ant step, ``python -m benchmarks.ant_throughput``).
+    """
+    d = target.shape[-1]
+    log_w = F.log_softmax(logits, dim=-1)  # (L, C): once per mixture, not once per pair
+    sq = (target[None, :, None, :] - means[:, None, :, :]).pow(2).sum(-1)  # (L, B, C)
+    return torch.logsumexp(log_w[:, None, :] - 0.5 * sq, dim=-1) - 0.5 * d * LOG_2PI
+
+
 @torch.no_grad()
 def shared_draw_reward(
     model: SkillDynamics,
@@ -580,23 +595,18 @@ def shared_draw_reward(
 
     Only for a model that sees z alone (the x-y prior, ``model.input_dim == 0``): q(Delta | z_i)
     then does not depend on the transition's state, so the network runs on the L draws once and
-    your ``mixture_log_prob`` scores every transition's Delta under each of them. For each
-    transition the z_i are still L independent draws from p(z) (your ``sample_skills``), so its
-    Monte-Carlo estimate of the marginal is as unbiased as with fresh draws; only the batch's
-    estimates share their noise. The cost drops from L x B network rows to L.
+    ``mixture_log_prob_table`` scores every transition's Delta under each of them (the own skill's
+    log q is your ``mixture_log_prob``, through ``model.log_prob``; the table is the reference's). For each transition the z_i are
+    still L independent draws from p(z) (your ``sample_skills``), so its Monte-Carlo estimate of the
+    marginal is as unbiased as with fresh draws; only the batch's estimates share their noise. The
+    cost drops from L x B network rows to L.
     """
     if model.input_dim:
         raise ValueError("shared prior draws need a model of z alone (the x-y prior: s~ has no columns)")
-    num, batch = int(num_samples), z.shape[0]
+    num = int(num_samples)
     alt = torch.as_tensor(sample_skills(rng, num, model.skill_dim, False), dtype=z.dtype)  # (L, D), shared
     logits, means = model(s_tilde.new_zeros((num, 0)), alt)  # (L, C), (L, C, d)
-    target = model.normalize_target(delta)  # (B, d)
-    c, d = means.shape[1], means.shape[2]
-    log_q_alt = mixture_log_prob(
-        logits.unsqueeze(1).expand(num, batch, c).reshape(num * batch, c),
-        means.unsqueeze(1).expand(num, batch, c, d).reshape(num * batch, c, d),
-        target.unsqueeze(0).expand(num, batch, d).reshape(num * batch, d),
-    ).reshape(num, batch)
+    log_q_alt = mixture_log_prob_table(logits, means, model.normalize_target(delta))  # (L, B)
     return dads_reward(model.log_prob(s_tilde, z, delta), log_q_alt)
 
 

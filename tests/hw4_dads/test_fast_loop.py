@@ -47,6 +47,32 @@ def test_shared_draws_score_each_transition_like_fresh_draws_on_average():
         torch.corrcoef(fresh.T - fresh.T.mean(1, keepdim=True)).mean())
 
 
+def test_the_reward_table_is_the_mixture_density_of_every_pair():
+    """``mixture_log_prob_table`` against scipy's logsumexp of the Gaussian terms, pair by pair, and
+    bit for bit the reference ``mixture_log_prob`` on the expanded rows (what the shared reward
+    computed before the table: the committed Ant runs rerun to the same numbers)."""
+    from scipy.special import logsumexp
+    from scipy.stats import multivariate_normal
+
+    rng = np.random.default_rng(0)
+    for scale, size in ((1.0, (7, 5)), (40.0, (7, 5)), (1.0, (100, 256))):
+        num, batch = size
+        logits = torch.as_tensor(rng.normal(size=(num, 4)) * 3, dtype=torch.float32)
+        means = torch.as_tensor(rng.normal(size=(num, 4, 2)) * scale, dtype=torch.float32)
+        target = torch.as_tensor(rng.normal(size=(batch, 2)) * scale, dtype=torch.float32)
+        table = dads.mixture_log_prob_table(logits, means, target)
+        assert table.shape == (num, batch) and table.dtype == torch.float32
+        rows = dads.mixture_log_prob(logits.repeat_interleave(batch, 0), means.repeat_interleave(batch, 0),
+                                     target.repeat(num, 1))  # fmt: skip
+        assert torch.equal(table, rows.reshape(num, batch))
+        if num * batch > 100:
+            continue
+        lw = logits.double().numpy() - logsumexp(logits.double().numpy(), axis=1, keepdims=True)
+        want = np.array([[logsumexp([lw[i, c] + multivariate_normal(means[i, c].double().numpy()).logpdf(
+            target[j].double().numpy()) for c in range(4)]) for j in range(batch)] for i in range(num)])  # fmt: skip
+        assert np.allclose(table.double().numpy(), want, rtol=1e-6, atol=1e-4)
+
+
 def test_shared_draws_need_a_model_of_z_alone():
     model = dads.SkillDynamics(3, 2, 2, 4, (8,))
     try:

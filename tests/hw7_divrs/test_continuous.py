@@ -122,6 +122,54 @@ def test_train_keeps_the_encoder_bit_identical_and_is_deterministic():
         continuous.train(replace(TINY, objective="sideways"))
 
 
+def test_stored_features_are_the_encoders_and_train_as_recomputed_ones(monkeypatch):
+    """The replay's deferred ``features`` column equals the frozen map on every row a batch draws,
+    and a run that reads it learns what a run recomputing the map on each batch learns."""
+    torch.manual_seed(0)
+    enc = mlp(2, 3, (8,))
+    seen: list[tuple[torch.Tensor, torch.Tensor]] = []
+    update = continuous.skill_update
+
+    def spy(agent, batch, features, *args, **kwargs):
+        seen.append((torch.as_tensor(batch["features"]).clone(), features(torch.as_tensor(batch["next_obs"])[:, :-3])))
+        return update(agent, batch, features, *args, **kwargs)
+
+    monkeypatch.setattr(continuous, "skill_update", spy)
+    stored = continuous.train(replace(TINY, objective="forward"), continuous.FeatureMap(enc))
+    assert len(seen) > 50 and all(torch.allclose(a, b, atol=1e-6) for a, b in seen)
+    assert not any(torch.isnan(a).any() for a, _ in seen)
+
+    def recompute(agent, batch, *args, **kwargs):  # the batch without its stored column
+        return update(agent, {k: v for k, v in batch.items() if k != "features"}, *args, **kwargs)
+
+    monkeypatch.setattr(continuous, "skill_update", recompute)
+    fresh = continuous.train(replace(TINY, objective="forward"), continuous.FeatureMap(enc))
+    assert torch.allclose(stored["discriminator"].means, fresh["discriminator"].means, atol=1e-4)
+
+
+def test_deferred_replay_fills_the_rows_since_the_last_sample_and_wraps():
+    from rlcourse.agents import sac
+
+    calls: list[int] = []
+
+    def fill(rows):
+        calls.append(len(rows["obs"]))
+        return {"double": 2 * rows["obs"][:, 0]}
+
+    replay = sac.DeferredReplay(5, 1, 1, {"double": ()}, lambda step: {"double": np.nan}, fill=fill)
+    rng = np.random.default_rng(0)
+    for t in range(8):
+        replay.store(sac.Step(t + 1, np.array([t], np.float32), np.zeros(1, np.float32), 0.0,
+                              np.zeros(1, np.float32), False, {}))  # fmt: skip
+        if t in (2, 7):
+            replay.sample(4, rng)
+    assert calls == [3, 5]  # the three first rows, then the five newest (the ring holds five)
+    data = replay.buffer.data
+    assert np.array_equal(data["double"], 2 * data["obs"][:, 0])
+    with pytest.raises(ValueError, match="episode_extras"):
+        sac.DeferredReplay(5, 1, 1, {}, None, lambda ep: {}, fill=fill)
+
+
 @pytest.mark.integration  # runs an experiment end to end: `make test`, not `make test-fast`
 def test_fwd_rev_experiment_writes_both_objectives(tmp_path):
     exp = next(e for e in experiment.EXPERIMENTS if e.name == "fwd_rev")
