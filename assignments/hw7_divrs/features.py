@@ -43,7 +43,6 @@ from rlcourse.envs.shadow_grid import (
     SOURCE_GOALS,
     ShadowGridBatch,
     cell_index,
-    feature_dim,
     observation_features,
     state_table,
     transition_table,
@@ -311,8 +310,8 @@ def train(config: FeatureConfig) -> dict:
     rng = seed_everything(config.seed, torch_threads=1)
     start, cpu_start = time.perf_counter(), time.process_time()
     env, task = make_task_batch(config, rng)
-    table = torch.as_tensor(observation_features(state_table(config.levels), config.levels))
-    obs_dim = feature_dim(config.levels)
+    table = torch.as_tensor(env.observation_table())  # the input of every state id env.step returns
+    obs_dim = table.shape[1]
     n_tasks = len(goal_cells(config))
     net = FactoredValue(obs_dim, n_tasks, config.embed_dim, config.hidden, config.head_hidden)
     opt = torch.optim.AdamW(net.parameters(), lr=config.lr, weight_decay=config.weight_decay)

@@ -3,13 +3,17 @@
 They build tensors, the given networks and configs, call the submission and return plain data:
 numbers, arrays and the learned weights (``{name: array}`` from a ``state_dict``). No expected
 values live here, and no learning check trusts a number computed here: the graded tests rebuild
-the networks from the returned weights and evaluate them with their own model of the grid.
+the networks from the returned weights and evaluate them with their own model of the grid. The
+learning check's grid lives in the grader: its probe hands ``features.train`` a proxy of the batch
+whose every reset and step is one round trip there, commits the phase-1 networks, and gets the
+model for the skills from the grader.
 """
 
 from __future__ import annotations
 
 import numpy as np
 import torch
+import wire
 from probing import call_torch, submission, submission_function, to_numpy
 from torch import nn
 
@@ -141,20 +145,114 @@ GRADING_FEATURES = {"total_steps": 256_000, "distill_steps": 400}
 """The phase-1 and distillation budget of the learning check (the defaults are 512,000 steps and 800)."""
 
 
-def learn_pipeline(seed: int, num_skills: int = 4, iterations: int = 15) -> dict:
-    """The DIVRS pipeline with the student's functions at the grading budget: phase 1 and distillation,
-    then exact skills on psi_bar (DIVRS) and on raw observations (DIAYN).
+class ServedShadowGridBatch:
+    """``ShadowGridBatch``'s interface (what the given ``features.train`` uses) over the grader's batch.
 
-    Returns the learned weights only: the value network, the distilled network and each method's
-    discriminator, with the few config numbers the grader needs to rebuild the setting.
+    Every :meth:`reset` and :meth:`step` is one round trip to the grader, which steps the real batch;
+    states are the ids the grader shows (a secret numbering), and :meth:`observation_table` is the
+    input of every id with the grader's secret order of the columns. The grader ends the episodes
+    that terminated or were truncated on each step; :meth:`end_episodes` applies the restarts it sent.
+    """
+
+    def __init__(self, config):
+        n, n_tasks, episode_length, levels, steps = np.frombuffer(wire.exchange(b"H"), dtype="<i4").tolist()
+        want = config.total_steps // config.num_envs + config.distill_steps
+        asked = (int(config.num_envs), len(config.goals) // 2, int(config.episode_length), int(config.levels), want)
+        if asked != (n, n_tasks, episode_length, levels, steps):
+            raise ValueError(f"the grader serves {n} environments of {n_tasks} tasks, episodes of {episode_length} "
+                             f"steps, {levels} shadow levels and {steps} batched steps, and train() asked for "
+                             f"{asked}: build the batch from the config train() was given")
+        self.n, self.n_tasks, self.levels, self.episode_length = n, n_tasks, levels, episode_length
+        self.state = np.zeros(n, dtype=np.int64)
+        self._ended: tuple[np.ndarray, np.ndarray] | None = None
+
+    def observation_table(self) -> np.ndarray:
+        width = 14 + 4 * self.levels
+        return np.frombuffer(wire.exchange(b"F"), dtype=np.uint8).reshape(-1, width).astype(np.float32)
+
+    def reset(self) -> np.ndarray:
+        self.state = np.frombuffer(wire.exchange(b"R"), dtype="<i2").astype(np.int64)
+        return self.state.copy()
+
+    def step(self, actions) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        if self._ended is not None:  # the grader has restarted those episodes already
+            self.end_episodes(self._ended[0])
+        a = np.asarray(actions)
+        if a.shape != (self.n,) or a.dtype.kind not in "iu" or (a.size and (a.min() < 0 or a.max() > 4)):
+            raise ValueError(f"step() takes one action in 0..4 per environment, shape ({self.n},), got {a.dtype} "
+                             f"{a.shape}")
+        n = self.n
+        answer = wire.exchange(b"S" + a.astype(np.uint8).tobytes())
+        nxt = np.frombuffer(answer, dtype="<i2", count=n).astype(np.int64)
+        reward = np.frombuffer(answer, dtype="<f8", count=n, offset=2 * n).copy()
+        terminated = np.frombuffer(answer, dtype=np.uint8, count=n, offset=10 * n).astype(bool)
+        truncated = np.frombuffer(answer, dtype=np.uint8, count=n, offset=11 * n).astype(bool)
+        restarted = np.frombuffer(answer, dtype="<i2", count=n, offset=12 * n).astype(np.int64)
+        self.state = nxt
+        self._ended = (terminated | truncated, restarted)
+        return nxt.copy(), reward, terminated, truncated
+
+    def end_episodes(self, done) -> np.ndarray:
+        if self._ended is None:
+            return np.zeros(0, dtype=np.int64)
+        ended, restarted = self._ended
+        if not np.array_equal(np.asarray(done, dtype=bool), ended):
+            raise ValueError("end_episodes(done) got other environments than those whose episode ended on the last "
+                             "step: the grader's batch ends an episode when it terminates or is truncated (pass "
+                             "terminated | truncated)")
+        self._ended = None
+        idx = np.flatnonzero(ended)
+        self.state[idx] = restarted[idx]
+        return idx
+
+
+def _served_task_batch(config, rng=None):
+    """``make_task_batch`` over the grader's batch: environment ``j`` runs task ``j % n_tasks``, as given."""
+    env = ServedShadowGridBatch(config)
+    return env, np.arange(env.n) % env.n_tasks
+
+
+def _served_grid_model(levels: int):
+    """``skills.grid_model`` from the grader: its features and next states under a fresh secret numbering."""
+    answer = wire.exchange(b"M")
+    n_s, n_a, width, start = np.frombuffer(answer, dtype="<i4", count=4).tolist()
+    nxt = np.frombuffer(answer, dtype="<i2", count=n_s * n_a, offset=16).reshape(n_s, n_a).astype(np.int64)
+    feats = np.frombuffer(answer, dtype=np.uint8, count=n_s * width, offset=16 + 2 * n_s * n_a)
+    return feats.reshape(n_s, width).astype(np.float32), nxt, int(start)
+
+
+def _commit(value_net: nn.Module, distilled: nn.Module) -> None:
+    """Hand the phase-1 networks to the grader, which grades these and releases the model only then."""
+    nets = {"value_net": _weights(value_net), "distilled": _weights(distilled)}
+    wire.exchange(b"C" + wire.dumps(wire.encode(nets)).encode("utf-8"))
+
+
+def learn_pipeline(seed: int, num_skills: int = 4, iterations: int = 15) -> dict:
+    """The DIVRS pipeline with the student's functions at the grading budget: phase 1 and distillation
+    in the grader's batch (``ServedShadowGridBatch`` where ``features.train`` calls
+    ``make_task_batch``), the networks committed to the grader, then exact skills on psi_bar (DIVRS)
+    and on raw observations (DIAYN) with the model the grader hands out (where ``skills.train`` calls
+    ``grid_model``).
+
+    Returns each method's discriminator weights (the grader holds the committed networks).
     """
     f, s = submission("features"), submission("skills")
     fcfg = f.FeatureConfig(seed=seed, **GRADING_FEATURES)
-    feat = f.train(fcfg)
+    given = f.make_task_batch
+    f.make_task_batch = _served_task_batch
+    try:
+        feat = f.train(fcfg)
+    finally:
+        f.make_task_batch = given
+    _commit(feat["value_net"], feat["distilled"])
     scfg = s.SkillConfig(seed=seed, num_skills=num_skills, iterations=iterations)
-    out = {"value_net": _weights(feat["value_net"]), "distilled": _weights(feat["distilled"]),
-           "gamma": fcfg.gamma, "goals": list(fcfg.goals), "alpha": scfg.alpha, "horizon": scfg.episode_length}
-    for method, enc in (("divrs", feat["distilled"].encoder), ("diayn", None)):
-        disc = s.train(scfg, enc)["discriminator"]
-        out[method] = _weights(disc) if isinstance(disc, nn.Module) else {"means": to_numpy(disc)}
+    out = {}
+    given = s.grid_model
+    s.grid_model = _served_grid_model
+    try:
+        for method, enc in (("divrs", feat["distilled"].encoder), ("diayn", None)):
+            disc = s.train(scfg, enc)["discriminator"]
+            out[method] = _weights(disc) if isinstance(disc, nn.Module) else {"means": to_numpy(disc)}
+    finally:
+        s.grid_model = given
     return out

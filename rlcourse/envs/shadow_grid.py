@@ -381,6 +381,13 @@ class ShadowGridBatch:
         truncated = (self.t >= self.episode_length) & ~terminated
         return nxt, terminated.astype(np.float64), terminated, truncated
 
+    def observation_table(self) -> np.ndarray:
+        """``(S, 14 + 4 * levels)`` float32: the learner's input (:func:`observation_features`) of every
+        state index :meth:`step` returns. A learner reads it from the environment rather than
+        rebuilding it, so an environment that numbers its states or orders its features otherwise
+        (the grader's, which relabels them) gives the table that matches its ids."""
+        return observation_features(state_table(self.levels), self.levels)
+
     def end_episodes(self, done: np.ndarray) -> np.ndarray:
         """Start new episodes where ``done``; returns their indices (new states in :attr:`state`)."""
         idx = np.flatnonzero(done)

@@ -267,6 +267,16 @@ def normalise(x: torch.Tensor) -> torch.Tensor:
     return x / x.pow(2).sum(-1).mean().sqrt().clamp_min(1e-12)
 
 
+def grid_model(levels: int) -> tuple[np.ndarray, np.ndarray, int]:
+    """The known model of the grid: ``(features (S, D), next_state (S, A), start)``, the one-hot input
+    of every state, the next state of every state and action, and the start state (the exact learner
+    plans with it; both learners compute their skills' occupancies with it).
+
+    One function, so that a grid whose states or features are numbered otherwise (the grader's,
+    which relabels them) hands the learners its own tables in one place."""
+    return observation_features(state_table(levels), levels), transition_table(levels), start_state(levels)
+
+
 def skill_reward_table(config: SkillConfig, feats: torch.Tensor, disc, log_p_z: torch.Tensor) -> np.ndarray:
     """``(K, S)`` reward ``r_z(s)`` of entering each state for each skill, from the current discriminator."""
     k, n = config.num_skills, feats.shape[0]
@@ -357,11 +367,9 @@ def train(config: SkillConfig, encoder: nn.Module | None = None) -> dict:
         raise ValueError(f"learner must be exact or sampled, got {config.learner!r}")
     rng = seed_everything(config.seed, torch_threads=1)
     start, cpu_start = time.perf_counter(), time.process_time()
-    table = state_table(config.levels)
-    obs = torch.as_tensor(observation_features(table, config.levels))
+    obs, nxt, s0 = grid_model(config.levels)
+    obs = torch.as_tensor(obs)
     feats = normalise(discriminator_features(obs, encoder)).float()
-    nxt = transition_table(config.levels)
-    s0 = start_state(config.levels)
     k = config.num_skills
     prior = np.full(k, 1.0 / k)
     log_p_z = torch.as_tensor(np.log(prior), dtype=torch.float32)
