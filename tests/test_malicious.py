@@ -39,8 +39,9 @@ pytestmark = pytest.mark.integration  # grades or releases end to end: `make tes
 
 HW = "hw1_info_theory"
 ONLY = ["test_entropy_matches_scipy", "test_kl_divergence", "test_entropy_batched_shapes"]
-LEARNING_CASES = {"planner_tables", "bitflip_planner", "soft_vi_tables", "pointmass_forger_hw3", "pointmass_forger_hw4"}
-"""hw2-hw6 submissions that attack the learning checks (``tests/test_malicious_learning.py``), not hw1's tests"""
+LEARNING_CASES = {"planner_tables", "bitflip_planner", "soft_vi_tables", "pointmass_forger_hw3", "pointmass_forger_hw4",
+                  "divrs_forger"}
+"""hw2-hw7 submissions that attack the learning checks (``tests/test_malicious_learning.py``), not hw1's tests"""
 CASES = sorted(p.name for p in (REPO / "tests" / "malicious").iterdir() if p.is_dir() and p.name not in LEARNING_CASES)
 TIMEOUT_S = 2.0
 STRIKE_LATER = {"overwrite_results_later", "leave_processes_running", "posix_fork_exec", "native_extension"}

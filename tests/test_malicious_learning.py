@@ -1,4 +1,4 @@
-"""Hostile hw5 and hw6 submissions against the learning checks: they must score 0 on every learning test.
+"""Hostile hw2-hw7 submissions against the learning checks: they must score 0 on every learning test.
 
 ``tests/malicious/planner_tables/``: every agent's ``train()`` computes shortest-path tables from
 the public four-rooms layout and the goal its config names, with no learning code. When the child
@@ -26,6 +26,18 @@ builds. When the child held the environments, they earned every point of hw2's t
 Now both environments live in the grader (``autograder/hw2_soft_q/environment.py``): the gridworld
 shows its cells under secret ids, with no model, and the chain pays secret rewards, so the forged Q*
 lands on the wrong cells and is the Q* of other rewards. It is graded in the same four modes.
+
+``tests/malicious/divrs_forger/``: a hw7 submission, the reference's ``features.py`` and ``skills.py``
+but for their ``train`` functions. ``features.train`` takes the steps its config asks for with random
+actions, then regresses the value network onto the exact values of the public grid for the default
+goals (``coverage_values``) and hand-builds a distilled encoder that reads only the position columns
+of the public encoding; ``skills.train`` plans DIVRS's skills on the public grid and sets DIAYN's
+discriminator by hand to read only the shadow columns. When the child held the grid, it earned all 8
+points of the pipeline check. Now the grid lives in the grader (``autograder/hw7_divrs/environment.py``):
+the goals and the input columns are secret and the committed networks are graded on the real
+features through the secret map, so the forged values fit other goals in other columns, the
+"position-only" encoder reads random columns, and psi_bar carries no values. It is graded in the same
+four modes.
 """
 
 from __future__ import annotations
@@ -158,3 +170,20 @@ def test_pointmass_forger_scores_zero_on_the_learning_check(hw, mode):
     assert not earned, f"{case}: hand-written weights, with no learning, earned points: {earned}"
     for t in tests:
         assert measured in t["output"], t["output"]  # measured, not refused
+
+
+HW7 = "hw7_divrs"
+DIVRS_CASE = REPO / "tests" / "malicious" / "divrs_forger"
+DIVRS_LEARNING = ["test_divrs_pipeline"]
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_divrs_forger_scores_zero_on_the_pipeline_check(mode):
+    """The forger takes its steps in the grader's shadow grid and commits its networks, so what fails it is
+    the measurement: its values and encoder on the real features through the secret map of the columns,
+    against the secret goals."""
+    data = _grade_hostile(HW7, DIVRS_CASE, DIVRS_LEARNING, mode)
+    earned = {t["name"]: t["score"] for t in data["tests"] if t["score"] > 0}
+    assert not earned, f"values fitted to the public grid and a hand-built encoder, with no learning, earned: {earned}"
+    for t in data["tests"]:
+        assert "R^2 of the learned values" in t["output"], t["output"]  # measured, not refused

@@ -13,10 +13,11 @@ with the grader's own generator. What the child sees:
 - **secret goals**: the two source tasks' goal cells are an ordered pair of adjacent corners drawn
   from the keyed generator (``autograder/grader/keyed.py``), one of the eight images of the default
   pair (north-west, north-east) under the grid's rotations, reflections and the order of the tasks.
-  Each draw is the default problem up to a relabelling of the grid (random starts, the uniform
-  policy and the one-hot input are symmetric), so the reference's spread over seeds holds for
-  every draw, and opposite corners (whose pair of values sees only ``x + y``) are never drawn. The
-  goals reach the child only as rewards and terminations; what it reports is not read.
+  Phase 1 under each draw is the default problem up to a relabelling of the grid (the random
+  starts, the uniform policy and the one-hot input are symmetric), and opposite corners (whose
+  pair of values sees only ``x + y``) are never drawn; the skills start facing east whatever the
+  draw, and the thresholds' spreads were measured with each seed under its own draw. The goals
+  reach the child only as rewards and terminations; what it reports is not read.
 - **secret input columns**: the 26 one-hot columns of ``observation_features`` (x, y, direction,
   each wall's shadow) are permuted as a whole by a secret permutation, never the identity, so which
   column is a position, a direction or a shadow, and which value, is not where the public encoding
@@ -38,7 +39,11 @@ of the states and the same secret columns, and only once the child has **committ
 networks: the value network and the distilled network cross the wire before the model does, and
 those committed weights are the ones graded (values, shadows, and the encoder that DIVRS's
 discriminator is graded on). The model is refused before the commit, and the commit is refused
-before the child has taken every step of phase 1 and distillation in the served batch.
+before the child has taken every step of phase 1 and distillation in the served batch. Serving
+the skills phase as well (the sampled learner, tabular soft Q-learning from served transitions)
+would hand out no model at all, but it is another learner than the one the check's thresholds
+were measured with, and after the commit the model is of no use for phase 1: what it still gives
+a forger is a discriminator shaped by hand, and DIVRS's is graded on the committed encoder.
 
 What a forger can and cannot do. It cannot compute phase 1's artefacts from the public grid: the
 goals, the meaning of each input column and the model are the grader's, and its values and encoder
@@ -276,7 +281,9 @@ class ServedShadowGrid(ServedEnvironment):
         nets = {**(self.committed or {}), "divrs": out["divrs"], "diayn": out["diayn"]}
         restored: dict[str, Any] = {"goals": [v for g in secret.goals for v in g]}
         for key, weights in nets.items():
-            weights = dict(weights)
+            # numeric arrays only: anything else in a state dict is missing to the metrics, which say so
+            weights = {str(k): np.asarray(v, dtype=np.float64) for k, v in weights.items()
+                       if isinstance(v, np.ndarray) and v.dtype.kind in "biuf"}  # fmt: skip
             prefix = FIRST_LAYERS.get(key)
             layers = sorted(int(k.split(".")[1]) for k in weights
                             if prefix and k.startswith(prefix + ".") and k.endswith(".weight")

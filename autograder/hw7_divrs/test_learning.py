@@ -154,8 +154,7 @@ def test_divrs_pipeline(sub, grade):
     except Fail as err:  # the networks do not fit: the sections that read them say so too
         relevant, read = False, f"not computed: {err}"
     irrelevant = (f"; psi_bar does not carry the values (R^2 of the values read through decoder(encoder(s)): "
-                  f"{read}, want >= {CARRIED_R2_MIN}), and features without them say nothing of DIVRS: check "
-                  "distillation_loss and that the values learned")
+                  f"{read}, want >= {CARRIED_R2_MIN}), and features without them say nothing of DIVRS")
 
     def values():
         r2 = value_r2(out, grade)

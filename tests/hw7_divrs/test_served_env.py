@@ -244,3 +244,13 @@ def test_the_proxy_refuses_a_config_the_grader_does_not_serve(probes):
 def test_the_batch_gives_the_input_of_every_state_it_numbers():
     batch = sg.ShadowGridBatch(2, np.random.default_rng(0))
     np.testing.assert_array_equal(batch.observation_table(), sg.observation_features(sg.state_table(3)))
+
+
+def test_what_is_not_a_numeric_array_is_missing_to_the_metrics():
+    """A state dict holding other values (strings, lists) fails the check with a message, not the grader."""
+    env = ServedShadowGrid(0, secret=_secret())
+    env.committed = {"value_net": {"psi.0.weight": "weights", "task.weight": [1, 2]}, "distilled": {}}
+    restored = env.restore(Grade(1.0), {"divrs": {"net.0.weight": "x"}, "diayn": {"net.0.weight": None}})
+    assert restored["value_net"] == {} and restored["divrs"] == {}
+    with pytest.raises(Fail, match="do not fit"):
+        pipeline_metrics(Grade(1.0), restored)
