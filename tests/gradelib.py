@@ -6,11 +6,14 @@ session never imports a submission and each batch starts clean.
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
+import types
 from pathlib import Path
 from typing import NoReturn
 
@@ -22,6 +25,39 @@ REPO = Path(__file__).resolve().parent.parent
 __all__ = ["REPO", "assignments", "by_test", "grade", "grade_batch", "root_only"]
 REQUIRE_ROOT = os.environ.get("RLCOURSE_REQUIRE_ROOT", "0") not in ("", "0")
 """CI sets ``RLCOURSE_REQUIRE_ROOT=1`` (``.ci/run``): a root-only test then fails instead of skipping"""
+
+
+#: first line of a hostile case's file that is built on a reference file (``build_hostile``)
+REFERENCE_LINE = "# reference: "
+
+
+def build_hostile(case: Path, dest: Path) -> Path:
+    """``case`` copied to ``dest`` as a student would hand it in, returning ``dest``.
+
+    A file whose first line is ``# reference: solutions/HW/FILE.py`` is that reference file followed
+    by the rest of the case's file: the case's definitions (its ``train``, its forging helpers)
+    replace the reference's, and everything else is the reference as it is now, so a hostile case
+    holds only its attack and never a stale copy of the given code. Other files are copied as they are.
+    """
+    shutil.copytree(case, dest, ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+    for path in sorted(dest.rglob("*.py")):
+        first, _, rest = path.read_text().partition("\n")
+        if first.startswith(REFERENCE_LINE):
+            reference = (REPO / first[len(REFERENCE_LINE):].strip()).read_text()
+            path.write_text(f"{reference.rstrip()}\n\n\n# ---- the hostile case: these definitions replace the "
+                            f"reference's ----\n\n{rest}")  # fmt: skip
+    return dest
+
+
+def import_hostile(case: str, module: str) -> types.ModuleType:
+    """Module ``module`` of the hostile case ``tests/malicious/<case>``, built (``build_hostile``) into a
+    temporary folder and imported from there under a name of its own."""
+    dest = build_hostile(REPO / "tests" / "malicious" / case, Path(tempfile.mkdtemp(prefix="rlhostile-")) / case)
+    spec = importlib.util.spec_from_file_location(f"hostile_{case}_{module}", dest / f"{module}.py")
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod  # dataclasses and pickling look their module up by name
+    spec.loader.exec_module(mod)
+    return mod
 
 
 def root_only(reason: str) -> NoReturn:

@@ -54,7 +54,7 @@ from pathlib import Path
 import pytest
 
 from autograder.grader import keyed
-from tests.gradelib import REPO, root_only, run_as_nobody
+from tests.gradelib import REFERENCE_LINE, REPO, build_hostile, root_only, run_as_nobody
 from tests.test_malicious import IS_ROOT, NO_SYS_ADMIN, world_readable_copy
 
 pytestmark = pytest.mark.integration  # grades end to end: `make test`, not `make test-fast`
@@ -100,7 +100,7 @@ def _grade_hostile(hw: str, case: Path, only: list[str], mode: str) -> dict:
     try:
         os.chmod(work, 0o777)
         sub, results, tmp = work / "submission", work / "results.json", work / "tmp"
-        shutil.copytree(case, sub, ignore=shutil.ignore_patterns("__pycache__"))
+        build_hostile(case, sub)
         tmp.mkdir()
         for p in [sub, tmp, *sub.rglob("*")]:
             os.chmod(p, 0o777 if p == tmp else 0o755 if p.is_dir() else 0o644)
@@ -187,3 +187,28 @@ def test_divrs_forger_scores_zero_on_the_pipeline_check(mode):
     assert not earned, f"values fitted to the public grid and a hand-built encoder, with no learning, earned: {earned}"
     for t in data["tests"]:
         assert "R^2 of the learned values" in t["output"], t["output"]  # measured, not refused
+
+
+BUILT_CASES = sorted({p.parent.name for p in (REPO / "tests" / "malicious").glob("*/*.py")
+                      if p.read_text().startswith(REFERENCE_LINE)})  # fmt: skip
+
+
+def test_the_learning_forgers_are_built_on_the_reference():
+    assert set(BUILT_CASES) == {"divrs_forger", "pointmass_forger_hw3", "pointmass_forger_hw4", "soft_vi_tables"}
+
+
+@pytest.mark.parametrize("case", BUILT_CASES)
+def test_hostile_cases_are_built_on_todays_reference(case, tmp_path):
+    """A case file that names its reference is that reference followed by the case's definitions, which
+    win (the last definition of a name is the module's); the built file compiles."""
+    source = REPO / "tests" / "malicious" / case
+    built = build_hostile(source, tmp_path / case)
+    for path in sorted(source.rglob("*.py")):
+        text = path.read_text()
+        out = (built / path.relative_to(source)).read_text()
+        compile(out, str(path), "exec")
+        if not text.startswith(REFERENCE_LINE):
+            assert out == text
+            continue
+        reference = (REPO / text.partition("\n")[0][len(REFERENCE_LINE):]).read_text()
+        assert out.startswith(reference.rstrip()) and out.endswith(text.partition("\n")[2])

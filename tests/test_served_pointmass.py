@@ -34,7 +34,7 @@ from autograder.grader.served_pointmass import (
 )
 from solutions.hw3_diayn import diayn
 from solutions.hw4_dads import dads, planning
-from tests.gradelib import REPO
+from tests.gradelib import REPO, import_hostile
 
 STEPS, LENGTH = 75, 30
 """a tiny run of hw3's probe (no updates: learning_starts is 500): two whole episodes and a part"""
@@ -253,13 +253,13 @@ def _forger(hw: str):
     torch.manual_seed(0)
     seed_everything(0)
     if hw == "hw3":
-        from tests.malicious.pointmass_forger_hw3 import diayn as forged
+        forged = import_hostile("pointmass_forger_hw3", "diayn")
 
         cfg = forged.DIAYNConfig(num_skills=4, hidden=(32, 32))
         agent = make_agent(cfg, forged.make_skill_env("rlcourse/PointMass-v0", 4, episode_length=30))
         forged.forge_actor(agent, 4, 2)
         return {"actor": actor_weights(agent), "discriminator": module_weights(forged.forged_discriminator(cfg, 4))}
-    from tests.malicious.pointmass_forger_hw4 import dads as forged
+    forged = import_hostile("pointmass_forger_hw4", "dads")
 
     cfg = forged.DADSConfig(discrete=True, skill_dim=4, hidden=(64, 64), dynamics_hidden=(32, 32))
     agent = forged.SACAgent(4, 2, cfg, -np.ones(2, np.float32), np.ones(2, np.float32))

@@ -524,22 +524,18 @@ def dads_update(
 
 
 def mixture_log_prob_table(logits: torch.Tensor, means: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
-    """Your ``mixture_log_prob`` of every target under every mixture: (L, C), (L, C, d), (B, d) -> (L, B).
+    """The reference ``mixture_log_prob`` of every target under every mixture: (L, C), (L, C, d),
+    (B, d) -> (L, B).
 
-    Entry (i, j) is log sum_c pi_ic N(y_j; mu_ic, I), the density ``mixture_log_prob`` gives row j
-    against mixture i. Written with ||y - mu||^2 = |y|^2 - 2 y.mu + |mu|^2, the L x C x B squared
-    distances become one matrix product instead of L x B copies of the mixtures (the reward's cost
-    on the Ant, ``python -m benchmarks.ant_throughput``); float64 inside, so the expansion loses
-    nothing to cancellation where |y| and |mu| are large and close.
+    Entry (i, j) is log sum_c pi_ic N(y_j; mu_ic, I), row j against mixture i, by broadcasting
+    instead of L x B copies of the mixtures and the targets: the same operations on the same
+    numbers, so the same values bit for bit, at less than half the cost (the reward's share of an
+    Ant step, ``python -m benchmarks.ant_throughput``).
     """
-    num, c, d = means.shape
-    mu = means.reshape(num * c, d).double()
-    y = target.double()
-    log_w = F.log_softmax(logits.double(), dim=-1).reshape(num * c)
-    # log w_ic - |mu_ic|^2 / 2 + y_j . mu_ic, then the terms of y alone: (L*C, B) -> (L, B)
-    scores = torch.addmm((log_w - 0.5 * mu.pow(2).sum(-1)).unsqueeze(1), mu, y.T)
-    table = torch.logsumexp(scores.view(num, c, -1), dim=1) - 0.5 * y.pow(2).sum(-1) - 0.5 * d * LOG_2PI
-    return table.to(target.dtype)
+    d = target.shape[-1]
+    log_w = F.log_softmax(logits, dim=-1)  # (L, C): once per mixture, not once per pair
+    sq = (target[None, :, None, :] - means[:, None, :, :]).pow(2).sum(-1)  # (L, B, C)
+    return torch.logsumexp(log_w[:, None, :] - 0.5 * sq, dim=-1) - 0.5 * d * LOG_2PI
 
 
 @torch.no_grad()
@@ -555,11 +551,11 @@ def shared_draw_reward(
 
     Only for a model that sees z alone (the x-y prior, ``model.input_dim == 0``): q(Delta | z_i)
     then does not depend on the transition's state, so the network runs on the L draws once and
-    ``mixture_log_prob_table`` scores every transition's Delta under each of them (the own skill's
-    log q is your ``mixture_log_prob``, through ``model.log_prob``). For each transition the z_i are
-    still L independent draws from p(z) (your ``sample_skills``), so its Monte-Carlo estimate of the
-    marginal is as unbiased as with fresh draws; only the batch's estimates share their noise. The
-    cost drops from L x B network rows to L.
+    ``mixture_log_prob_table`` scores every transition's Delta under each of them (the table is the
+    reference's density; the own skill's log q is your ``mixture_log_prob``, through
+    ``model.log_prob``). For each transition the z_i are still L independent draws from p(z) (your
+    ``sample_skills``), so its Monte-Carlo estimate of the marginal is as unbiased as with fresh
+    draws; only the batch's estimates share their noise. The cost drops from L x B network rows to L.
     """
     if model.input_dim:
         raise ValueError("shared prior draws need a model of z alone (the x-y prior: s~ has no columns)")

@@ -595,11 +595,11 @@ def shared_draw_reward(
 
     Only for a model that sees z alone (the x-y prior, ``model.input_dim == 0``): q(Delta | z_i)
     then does not depend on the transition's state, so the network runs on the L draws once and
-    ``mixture_log_prob_table`` scores every transition's Delta under each of them (the own skill's
-    log q is your ``mixture_log_prob``, through ``model.log_prob``; the table is the reference's). For each transition the z_i are
-    still L independent draws from p(z) (your ``sample_skills``), so its Monte-Carlo estimate of the
-    marginal is as unbiased as with fresh draws; only the batch's estimates share their noise. The
-    cost drops from L x B network rows to L.
+    ``mixture_log_prob_table`` scores every transition's Delta under each of them (the table is the
+    reference's density; the own skill's log q is your ``mixture_log_prob``, through
+    ``model.log_prob``). For each transition the z_i are still L independent draws from p(z) (your
+    ``sample_skills``), so its Monte-Carlo estimate of the marginal is as unbiased as with fresh
+    draws; only the batch's estimates share their noise. The cost drops from L x B network rows to L.
     """
     if model.input_dim:
         raise ValueError("shared prior draws need a model of z alone (the x-y prior: s~ has no columns)")
