@@ -33,7 +33,7 @@ from autograder.hw2_soft_q.environment import (
     chain_q_star,
 )
 from solutions.hw2_soft_q import soft_dqn, soft_q, sql_svgd
-from tests.gradelib import REPO
+from tests.gradelib import REPO, import_hostile
 
 STEPS = 2_000
 """a short run of the tabular probe (the check's is 30,000)"""
@@ -58,16 +58,9 @@ def probes(monkeypatch):
 
 
 @pytest.fixture
-def hostile(monkeypatch):
-    """The hostile submission's modules (tests/malicious/soft_vi_tables/)."""
-    folder = REPO / "tests" / "malicious" / "soft_vi_tables"
-    modules = {}
-    for name in ("soft_q", "soft_dqn"):
-        spec = importlib.util.spec_from_file_location(f"_hostile_{name}", folder / f"{name}.py")
-        modules[name] = importlib.util.module_from_spec(spec)
-        monkeypatch.setitem(sys.modules, spec.name, modules[name])  # its dataclasses look their module up
-        spec.loader.exec_module(modules[name])  # type: ignore[union-attr]
-    return modules
+def hostile():
+    """The hostile submission's modules (tests/malicious/soft_vi_tables/, built on the reference)."""
+    return {name: import_hostile("soft_vi_tables", name) for name in ("soft_q", "soft_dqn")}
 
 
 def _serve(env, fn, *args, **kwargs):
