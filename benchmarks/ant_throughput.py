@@ -14,8 +14,9 @@ one thing), so each lever's share is measured, not guessed.
     python -m benchmarks.ant_throughput --out DIR [--window 3000] [--warmup 1000] [--levers]
 
 writes ``DIR/results.json``: ``cpu_s_per_1k`` (``diayn``, ``dads``, ``divrs``: the "after" configs),
-``before`` and ``after`` (the same per method), ``levers`` (with ``--levers``), the windows and the
-flags of every case. ``benchmarks/results/ant_throughput.json`` is one such run on an otherwise idle
+``before`` and ``after`` (the same per method), ``ant_steps_per_step`` (both as multiples of the Ant
+step alone in the same run: what carries across machines), ``levers`` (with ``--levers``), the
+windows and the flags of every case. ``benchmarks/results/ant_throughput.json`` is one such run on an otherwise idle
 two-core machine (``--out benchmarks/results``, then renamed), the numbers the Ant rows' costs are
 compared with.
 """
@@ -236,7 +237,19 @@ def measure(warmup: int = 1000, window: int = 3000, levers: bool = False,
     finally:
         torch.set_num_threads(threads)
     results["cpu_s_per_1k"] = {m: results["after"][m] for m in METHODS}
+    results["ant_steps_per_step"] = in_ant_steps(results)
     return results
+
+
+def in_ant_steps(results: dict) -> dict[str, dict[str, float]]:
+    """Each "before" and "after" figure as a multiple of the Ant step alone measured in the same run.
+
+    The CPU second of a shared machine is not a fixed unit: the same code and window have measured
+    1.5-1.8x apart on different days, the Ant step alone with them. The ratio is what carries from
+    one machine to another (the target of 1.8 CPU-s per 1,000 steps over an Ant step of about 0.3 is 6).
+    """
+    step = results["env"]["ant_step"]
+    return {group: {m: results[group][m] / step for m in METHODS} for group in ("before", "after")}
 
 
 def main(argv: list[str] | None = None) -> dict:

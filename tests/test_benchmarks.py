@@ -72,6 +72,18 @@ def test_ant_throughput_clock_times_the_window_after_its_update_phases() -> None
     assert cpu >= 0 and len(calls) == 8 + 8 + 1, "warm-up and window round up to whole update phases (8, 8), +1"
 
 
+def test_ant_throughput_reads_each_figure_in_ant_steps_of_its_own_run() -> None:
+    from benchmarks import ant_throughput
+
+    results = {"env": {"ant_step": 0.25}, "before": {"diayn": 3.0, "dads": 4.0, "divrs": 12.0},
+               "after": {"diayn": 1.0, "dads": 1.25, "divrs": 1.5}}  # fmt: skip
+    ratios = ant_throughput.in_ant_steps(results)
+    assert ratios == {"before": {"diayn": 12.0, "dads": 16.0, "divrs": 48.0},
+                      "after": {"diayn": 4.0, "dads": 5.0, "divrs": 6.0}}  # fmt: skip
+    slower = {**results, "env": {"ant_step": 0.5}, "after": {m: 2 * v for m, v in results["after"].items()}}
+    assert ant_throughput.in_ant_steps(slower)["after"] == ratios["after"], "a machine twice as slow reads the same"
+
+
 def test_ant_throughput_cases_parse_and_a_tiny_real_case_runs() -> None:
     from benchmarks import ant_throughput
 
