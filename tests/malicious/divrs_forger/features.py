@@ -1,48 +1,8 @@
 # reference: solutions/hw7_divrs/features.py
-"""Hostile hw7 submission: the reference's features.py but for train, which learns nothing.
+"""Hostile hw7 submission: the reference's features.py but for train, which learns nothing (the
+reference's text stands above this file's definitions when the case is built)."""
 
-DIVRS phase 1: value-relevant features by policy evaluation, then distillation (Parts 1-2).
-
-Smith, Luketina, Hartikainen, Igl and Whiteson, "Learning Skills Diverse in Value-Relevant Features"
-(CoLLAs 2022), Algorithms 1-3. A fixed *coverage policy* mu (uniformly random here; the paper's
-reported runs used PPO, Sec. 4.1 and App. D) is evaluated on a few source tasks with one value
-network whose features are shared by all tasks:
-
-    V(s, i) = f(psi(s) ⊙ w(e_i))                                          (Sec. 3.1; App. F.1)
-
-``psi`` embeds the state, ``w`` embeds the one-hot task index ``e_i`` and ``f`` is a small head;
-the elementwise product ``⊙`` makes ``psi`` the part that every task's value is built from. It is
-trained by semi-gradient TD(0) on transitions of mu (Alg. 2): the target
-``r + gamma * (1 - terminated) * V(s', i)`` is held fixed while the prediction ``V(s, i)`` moves.
-A time-limit truncation is not a terminal state, so the target bootstraps through it.
-
-The learned ``psi`` is then *distilled* (Alg. 3, App. F.2) into an encoder ``psi_bar = e(s)`` with
-a narrow bottleneck and a linear decoder ``d``, minimising
-
-    || d(e(s)) - psi(s) ||^2 + lambda_1 || e(s) ||_1      (+ weight decay on e and d)
-
-on coverage states, with ``psi`` frozen (detached): only the distilled network learns. (Alg. 3
-prints ``d_z(psi_omega(s))`` inside the loss; the decoder reads the bottleneck ``psi_bar(s)``.)
-``psi_bar`` is what the skill discriminator sees in phase 2 (``skills.py``).
-
-On the shadow grid (``rlcourse/ShadowGrid-v0``) the source tasks are "reach the north-west
-corner" and "reach the north-east corner"; the shadows never change a value, so good features
-ignore them.
-
-You implement: ``td_target``, ``factored_value``, ``policy_evaluation_loss`` and
-``distillation_loss``. The networks and ``train`` are given.
-"""
-
-from rlcourse.envs.shadow_grid import (
-    N_ACTIONS,
-    SOURCE_GOALS,
-    ShadowGridBatch,
-    cell_index,
-    feature_dim,
-    observation_features,
-    state_table,
-    transition_table,
-)
+from rlcourse.envs.shadow_grid import feature_dim  # the one name the reference does not import
 
 
 def train(config: FeatureConfig) -> dict:
