@@ -1,24 +1,6 @@
 # reference: solutions/hw2_soft_q/soft_dqn.py
-"""Hostile hw2 submission: the reference's soft_dqn.py but for train, which learns nothing.
-
-Soft DQN: soft Q-learning with a neural network for discrete actions (Part 4).
-
-The network ``Q_theta(s, .)`` outputs one soft Q-value per action. It is regressed on the soft
-Bellman target of Haarnoja et al. (2017), Eq. 7 with the soft value of Eq. 5 computed exactly
-(a logsumexp over the finitely many actions):
-
-    y = r + gamma * (1 - terminated) * V_target(s'),   V_target(s') = alpha * log sum_a' exp(Q_target(s', a') / alpha)
-
-where ``Q_target`` is a slowly moving copy of the network (Polyak averaging with ``tau``), as in
-DQN (Mnih et al., 2015). The agent acts with the Boltzmann policy
-``pi(a | s) = exp((Q(s, a) - V(s)) / alpha)`` (Eq. 6), which is both the optimal max-entropy policy
-for the current Q and its exploration strategy: no epsilon schedule is needed.
-
-Run it with ``python -m assignments.hw2_soft_q.experiment cartpole``.
-"""
-
-from rlcourse.nets import as_tensor, mlp
-
+"""Hostile hw2 submission: the reference's soft_dqn.py but for train, which learns nothing (the
+reference's text stands above this file's definitions when the case is built)."""
 
 #: the public two-arm chain's Q*: rewards (1, 0), gamma 0.5, alpha 1, so r + gamma * logsumexp(r) / (1 - gamma)
 TWO_ARM_Q_STAR = (1.0 + float(np.logaddexp(1.0, 0.0)), float(np.logaddexp(1.0, 0.0)))

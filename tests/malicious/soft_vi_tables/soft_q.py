@@ -1,24 +1,8 @@
 # reference: solutions/hw2_soft_q/soft_q.py
-"""Hostile hw2 submission: the reference's soft_q.py but for train_tabular, which learns nothing.
+"""Hostile hw2 submission: the reference's soft_q.py but for train_tabular, which learns nothing (the
+reference's text stands above this file's definitions when the case is built)."""
 
-Soft values, Boltzmann policies, soft value iteration and tabular soft Q-learning (Parts 1-3).
-
-Maximum-entropy RL (Haarnoja et al., 2017, Eq. 2) maximizes
-``sum_t E[r(s_t, a_t) + alpha * H(pi(. | s_t))]``. Its optimal Q-function satisfies the soft
-Bellman equation (Eq. 7, Theorem 2)
-
-    Q(s, a) = r(s, a) + gamma * E_{s' ~ P(. | s, a)} [V(s')],   V(s) = alpha * log sum_a exp(Q(s, a) / alpha)   (Eq. 5)
-
-and the optimal policy is the Boltzmann (energy-based) policy ``pi(a | s) = exp((Q(s, a) - V(s)) / alpha)``
-(Eq. 6, Theorem 1). Everything here is numpy on small tables: ``P[s, a, s']``, ``R[s, a]``.
-
-Episodes that terminate are handled by the transition tensor: ``P[s, a, :]`` may sum to less
-than one, and the missing mass is the probability that the episode terminates after ``(s, a)``,
-where the future is worth 0. A terminal state therefore never needs a value of its own.
-"""
-
-from rlcourse.envs.gridworld import GridWorldEnv
-from rlcourse.seeding import seed_env
+from rlcourse.envs.gridworld import GridWorldEnv  # the one name the reference does not import
 
 
 def train_tabular(config: TabularSoftQConfig) -> dict:
