@@ -191,14 +191,26 @@ def make_skill_env(
 
 
 class Discriminator(nn.Module):
-    """q_phi(z | features): an MLP from the discriminator's features to K logits."""
+    """q_phi(z | features): an MLP from the discriminator's features to K logits.
 
-    def __init__(self, in_dim: int, num_skills: int, hidden: tuple[int, ...] = (64, 64)):
+    ``input_noise`` > 0 adds Gaussian noise of that standard deviation to the features whenever the
+    discriminator is trained (gradients on, training mode), never when it scores a reward (under
+    ``torch.no_grad``). A classifier fitted to blurred features is confident only where the other
+    skills' states are several ``input_noise`` away, so the pseudo-reward keeps paying for moving
+    apart after the clean states are already separable (where DIAYN's reward saturates).
+    """
+
+    def __init__(self, in_dim: int, num_skills: int, hidden: tuple[int, ...] = (64, 64), input_noise: float = 0.0):
         super().__init__()
+        if not input_noise >= 0:
+            raise ValueError(f"input_noise must be >= 0, got {input_noise}")
         self.net = mlp(in_dim, num_skills, hidden)
+        self.input_noise = float(input_noise)
 
     def forward(self, features: torch.Tensor) -> torch.Tensor:
         """(B, in_dim) float32 features -> (B, K) unnormalised logits."""
+        if self.input_noise > 0 and self.training and torch.is_grad_enabled():
+            features = features + self.input_noise * torch.randn_like(features)
         return self.net(features)
 
 

@@ -55,6 +55,10 @@ class DIAYNConfig(SACTrainConfig):
     """Adam learning rate of the actor and critics"""
     disc_lr: float = 1e-3
     """Adam learning rate of the discriminator"""
+    disc_noise: float = 0.0
+    """standard deviation of Gaussian noise added to the discriminator's inputs when it is trained, never
+    when it scores the reward (0: none, as in the paper; on the Ant's x-y, in metres: the reward then pays
+    for skills ending several disc_noise apart, where it would saturate once they are barely separable)"""
     alpha: float = 0.1
     """SAC entropy temperature (fixed: the DIAYN paper fixes it at 0.1, Sec. 3.2; learn_alpha is off)"""
     learn_alpha: bool = False
@@ -216,7 +220,7 @@ def diayn_learner(config: DIAYNConfig, env: SkillWrapper, reward_hook: Callable 
     state_dim = env.observation_space.shape[0] - k
     agent = make_agent(config, env)
     with torch_stream(config.seed):  # the discriminator's initial weights: a stream of their own, from the seed
-        disc = Discriminator(state_dim if dims is None else len(dims), k, tuple(config.hidden))
+        disc = Discriminator(state_dim if dims is None else len(dims), k, tuple(config.hidden), config.disc_noise)
     disc_opt = torch.optim.Adam(disc.parameters(), lr=config.disc_lr)
     update = partial(diayn_update, agent, discriminator=disc, disc_optimizer=disc_opt, num_skills=k, log_p_z=log_p_z,
                      dims=dims, reward_hook=reward_hook)  # fmt: skip

@@ -8,10 +8,12 @@ from functools import partial
 import gymnasium as gym
 import numpy as np
 import pytest
+import torch
 from gymnasium.utils.env_checker import check_env
 
 import rlcourse  # noqa: F401  (registers the environments)
 from rlcourse.skills import (
+    Discriminator,
     SkillWrapper,
     evaluate_skills,
     final_spread,
@@ -143,3 +145,26 @@ def test_evaluate_skills_with_one_episode_per_skill_has_no_accuracy():
     ev = evaluate_skills(_Constant(k), make, k, episodes=1, seed=0, deterministic=True)
     assert ev["skill_accuracy"] is None
     assert len(ev["traces"]) == k and all(len(tz) == 1 for tz in ev["traces"])
+
+
+def test_discriminator_input_noise_only_when_trained():
+    """The noise blurs what the discriminator is fitted to, never the reward it scores: under
+    ``no_grad`` (the pseudo-reward) and in eval mode the logits are the clean ones, with gradients
+    on they are not, and the noise comes from torch's seeded generator."""
+    torch.manual_seed(0)
+    disc = Discriminator(2, 4, (8,), input_noise=0.5)
+    clean = Discriminator(2, 4, (8,))
+    clean.load_state_dict(disc.state_dict())
+    x = torch.randn(16, 2)
+    with torch.no_grad():
+        assert torch.equal(disc(x), clean(x))
+    disc.eval()
+    assert torch.equal(disc(x), clean(x))
+    disc.train()
+    torch.manual_seed(1)
+    first = disc(x)
+    assert not torch.allclose(first, clean(x)), "the trained discriminator must see blurred features"
+    torch.manual_seed(1)
+    assert torch.equal(disc(x), first), "the noise must come from torch's seeded generator"
+    with pytest.raises(ValueError, match="input_noise"):
+        Discriminator(2, 4, input_noise=-1.0)
