@@ -139,6 +139,9 @@ class AntConfig:
     """time limit of a skill episode and of a test episode (10 s of simulated time)"""
     disc_lr: float = 3e-4
     """Adam learning rate of the reverse-MI discriminators"""
+    disc_noise: float = 0.0
+    """standard deviation (metres of x-y, or units of the state) of the noise on the DIAYN discriminators'
+    inputs while they are trained (hw3's ``disc_noise``; 0: none, as in the paper)"""
     sac: SACTrainConfig = field(default_factory=ant_sac, metadata={"fixed": SET_BY_PIPELINE})
     """the SAC of every skill method and of the SAC baseline (networks, learning rate, temperature,
     Polyak step, batch, replay, random first steps, updates per step: ``--sac.hidden``, ``--sac.lr``, ...);
@@ -204,7 +207,8 @@ def diayn_config(config: AntConfig, xy_prior: bool, checkpoint: str | None = Non
         env_id="rlcourse/Ant-v0", env_kwargs={"xy_noise": config.skill_xy}, num_skills=config.num_skills,
         xy_prior=xy_prior,
         seed=config.seed, total_steps=config.skill_steps, episode_length=config.episode_length,
-        disc_lr=config.disc_lr, log_every=max(1, config.skill_steps // 50), **sac_fields(config),
+        disc_lr=config.disc_lr, disc_noise=config.disc_noise, log_every=max(1, config.skill_steps // 50),
+        **sac_fields(config),
     )  # fmt: skip
 
 
