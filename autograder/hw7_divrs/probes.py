@@ -15,6 +15,7 @@ import numpy as np
 import torch
 import wire
 from probing import call_torch, submission, submission_function, to_numpy
+from served_batch import ServedBatch
 from torch import nn
 
 __all__ = ["call_torch"]
@@ -145,14 +146,15 @@ GRADING_FEATURES = {"total_steps": 256_000, "distill_steps": 400}
 """The phase-1 and distillation budget of the learning check (the defaults are 512,000 steps and 800)."""
 
 
-class ServedShadowGridBatch:
+class ServedShadowGridBatch(ServedBatch):
     """``ShadowGridBatch``'s interface (what the given ``features.train`` uses) over the grader's batch.
 
-    Every :meth:`reset` and :meth:`step` is one round trip to the grader, which steps the real batch;
-    states are the ids the grader shows (a secret numbering), and :meth:`observation_table` is the
-    input of every id with the grader's secret order of the columns. The grader ends the episodes
-    that terminated or were truncated on each step; :meth:`end_episodes` applies the restarts it sent.
+    Every :meth:`reset` and :meth:`step` is one round trip to the grader, which steps the real batch
+    (``served_batch.ServedBatch``); states are the ids the grader shows (a secret numbering), and
+    :meth:`observation_table` is the input of every id with the grader's secret order of the columns.
     """
+
+    num_actions = 5
 
     def __init__(self, config):
         n, n_tasks, episode_length, levels, steps = np.frombuffer(wire.exchange(b"H"), dtype="<i4").tolist()
@@ -162,48 +164,12 @@ class ServedShadowGridBatch:
             raise ValueError(f"the grader serves {n} environments of {n_tasks} tasks, episodes of {episode_length} "
                              f"steps, {levels} shadow levels and {steps} batched steps, and train() asked for "
                              f"{asked}: build the batch from the config train() was given")
-        self.n, self.n_tasks, self.levels, self.episode_length = n, n_tasks, levels, episode_length
-        self.state = np.zeros(n, dtype=np.int64)
-        self._ended: tuple[np.ndarray, np.ndarray] | None = None
+        super().__init__(n)
+        self.n_tasks, self.levels, self.episode_length = n_tasks, levels, episode_length
 
     def observation_table(self) -> np.ndarray:
         width = 14 + 4 * self.levels
         return np.frombuffer(wire.exchange(b"F"), dtype=np.uint8).reshape(-1, width).astype(np.float32)
-
-    def reset(self) -> np.ndarray:
-        self.state = np.frombuffer(wire.exchange(b"R"), dtype="<i2").astype(np.int64)
-        return self.state.copy()
-
-    def step(self, actions) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        if self._ended is not None:  # the grader has restarted those episodes already
-            self.end_episodes(self._ended[0])
-        a = np.asarray(actions)
-        if a.shape != (self.n,) or a.dtype.kind not in "iu" or (a.size and (a.min() < 0 or a.max() > 4)):
-            raise ValueError(f"step() takes one action in 0..4 per environment, shape ({self.n},), got {a.dtype} "
-                             f"{a.shape}")
-        n = self.n
-        answer = wire.exchange(b"S" + a.astype(np.uint8).tobytes())
-        nxt = np.frombuffer(answer, dtype="<i2", count=n).astype(np.int64)
-        reward = np.frombuffer(answer, dtype="<f8", count=n, offset=2 * n).copy()
-        terminated = np.frombuffer(answer, dtype=np.uint8, count=n, offset=10 * n).astype(bool)
-        truncated = np.frombuffer(answer, dtype=np.uint8, count=n, offset=11 * n).astype(bool)
-        restarted = np.frombuffer(answer, dtype="<i2", count=n, offset=12 * n).astype(np.int64)
-        self.state = nxt
-        self._ended = (terminated | truncated, restarted)
-        return nxt.copy(), reward, terminated, truncated
-
-    def end_episodes(self, done) -> np.ndarray:
-        if self._ended is None:
-            return np.zeros(0, dtype=np.int64)
-        ended, restarted = self._ended
-        if not np.array_equal(np.asarray(done, dtype=bool), ended):
-            raise ValueError("end_episodes(done) got other environments than those whose episode ended on the last "
-                             "step: the grader's batch ends an episode when it terminates or is truncated (pass "
-                             "terminated | truncated)")
-        self._ended = None
-        idx = np.flatnonzero(ended)
-        self.state[idx] = restarted[idx]
-        return idx
 
 
 def _served_task_batch(config, rng=None):
