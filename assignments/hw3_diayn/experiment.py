@@ -350,7 +350,8 @@ EXPERIMENTS = [
                      "mujoco_ant_1m", figures=False),
             Headline(_long_ant("mujoco_ant_noise", 1_000_000, "--disc-noise", "0.5"), _QUICK_ANT,
                      "Eysenbach et al. 2019",
-                     "mujoco_ant_1m with the discriminator trained on x-y blurred by 0.5 m of noise (not the paper's)",
+                     "mujoco_ant_1m with the discriminator trained on x-y blurred by Gaussian noise "
+                     "(the --disc-noise flag; not the paper's)",
                      "the reward no longer saturates once the skills are barely apart: skills that walk metres apart",
                      _mujoco_ours("x-y") + " after 1M steps (learning curve: curve.png)", "curve.png",
                      "mujoco_ant_noise", figures=False),
