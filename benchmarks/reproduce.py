@@ -17,6 +17,8 @@ The rows run in ``--workers`` processes at once (default: one per core), each on
 longest first (by their last run in ``--runs``); the table keeps the order of :data:`ROWS`.
 With ``--runs lectures/figures`` (the committed runs) every number of a row carries its source,
 ``<!-- run: HW/NAME key.path -->``, which ``tests/test_claims.py`` checks against the metrics.json.
+With ``--only``, the rows not asked for stay in the table when ``--runs`` holds a run with their flags
+(read back, as above), so one new row can be added to the committed table without running the others.
 """
 
 from __future__ import annotations
@@ -111,16 +113,28 @@ def __getattr__(name: str) -> object:
 def run_row(row: Row, runs: Path, quick: bool, force: bool = False) -> tuple[dict, float, Path, bool]:
     """Run one row's experiment with the reference solution (or read back a finished run with the same
     flags unless ``force``); returns (metrics, seconds, output folder, whether it was read back)."""
-    module = importlib.import_module(f"solutions.{row.hw}.experiment")
-    exp = next(e for e in module.EXPERIMENTS if e.name == row.experiment)
-    argv = [row.experiment, *(row.quick_args if quick else row.args)]
-    config = config_from_namespace(exp.config, build_parser([exp]).parse_args(argv))
+    exp, config = row_config(row, quick)
     out = runs / row.hw / row.name
     done = previous_run(out, config)
     if done is not None and not force:
         return done, float(done.get("wall_seconds", 0.0)), out, True
     metrics = run_experiment(exp, config, out)
     return metrics, float(metrics["wall_seconds"]), out, False
+
+
+def row_config(row: Row, quick: bool) -> tuple[object, object]:
+    """The row's experiment and its config, parsed from the row's flags (or its quick flags)."""
+    module = importlib.import_module(f"solutions.{row.hw}.experiment")
+    exp = next(e for e in module.EXPERIMENTS if e.name == row.experiment)
+    argv = [row.experiment, *(row.quick_args if quick else row.args)]
+    return exp, config_from_namespace(exp.config, build_parser([exp]).parse_args(argv))
+
+
+def read_back_row(row: Row, runs: Path, quick: bool) -> tuple[dict, float, Path, bool] | None:
+    """A row that was not asked for, read back from ``runs`` when a run with its flags is there (else None)."""
+    out = runs / row.hw / row.name
+    done = previous_run(out, row_config(row, quick)[1])
+    return None if done is None else (done, float(done.get("wall_seconds", 0.0)), out, True)
 
 
 def previous_run(out: Path, config: object) -> dict | None:
@@ -134,8 +148,28 @@ def previous_run(out: Path, config: object) -> dict | None:
     except (OSError, ValueError):
         return None
     wanted = json.loads(json.dumps(to_jsonable(dataclasses.asdict(config))))
-    same = _identity(metrics.get("config")) == _identity(wanted)
+    saved = metrics.get("config")
+    if isinstance(saved, dict):  # a field added since that run, left at its default, computes what it computed
+        wanted = {k: v for k, v in wanted.items() if k in saved or not _at_default(config, k, v)}
+    same = _identity(saved) == _identity(wanted)
     return metrics if same else None
+
+
+def _at_default(config: object, name: str, value: object) -> bool:
+    """Whether ``value`` (as JSON) is the default of the config's field ``name`` (fields are added with
+    defaults that keep the old behaviour: the convention of every config in the course)."""
+    field = next((f for f in dataclasses.fields(config) if f.name == name), None)  # type: ignore[arg-type]
+    if field is None:
+        return False
+    if field.default is not dataclasses.MISSING:
+        default = field.default
+    elif field.default_factory is not dataclasses.MISSING:
+        default = field.default_factory()
+    else:
+        return False
+    if dataclasses.is_dataclass(default):
+        default = dataclasses.asdict(default)
+    return json.loads(json.dumps(to_jsonable(default))) == value
 
 
 #: config fields that say where a run keeps its state, not what it computes (a resumed run is the same run)
@@ -253,7 +287,13 @@ def main(argv: list[str] | None = None) -> dict:
         jobs.sort(key=lambda j: -last_seconds(next(r for r in chosen if r.key == j[0]), args.runs))
         print(f"{len(jobs)} rows in {workers} processes, longest first", flush=True)
         run_in_parallel(_run_key, jobs, workers, done)
-    ordered = [table_rows[r.key] for r in chosen]  # the table keeps the order of ROWS
+    if args.only:  # the rows not asked for stay in the table where --runs holds a run with their flags
+        for row in every:
+            if row.key not in table_rows and (back := read_back_row(row, args.runs, args.quick)) is not None:
+                metrics, seconds, out, old = back
+                shown = row.ours(metrics, f"{row.hw}/{row.name}") if annotated else row.ours(metrics)
+                table_rows[row.key] = (row, shown, seconds, out, old)
+    ordered = [table_rows[r.key] for r in every if r.key in table_rows]  # the table keeps the order of ROWS
     doc = args.out / "REPRODUCTION.md"
     doc.parent.mkdir(parents=True, exist_ok=True)
     doc.write_text(table(ordered, doc, args.quick, time.perf_counter() - start, workers, annotated))

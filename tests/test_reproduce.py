@@ -42,6 +42,11 @@ def test_rows_in_parallel_keep_the_table_order(tmp_path: Path) -> None:
     firsts = [line.split(" | ")[1].split()[0] for line in lines]
     assert firsts == ["`pointmass", "`bitflip_compare"], "the table must keep the order of ROWS"
     assert "2 row(s) at a time" in (tmp_path / "REPRODUCTION.md").read_text()
+    # one row asked for again: the other row, whose run is in --runs with its flags, stays in the table
+    again = reproduce.main(["--quick", "--only", ROW, "--runs", str(tmp_path / "runs"), "--out", str(tmp_path)])
+    assert again[ROW]["read_back"]
+    lines = [line for line in (tmp_path / "REPRODUCTION.md").read_text().splitlines() if line.startswith("| hw")]
+    assert [line.split(" | ")[1].split()[0] for line in lines] == firsts, "--only dropped a row that had a run"
 
 
 def test_every_row_names_an_experiment_and_parses() -> None:
@@ -63,3 +68,20 @@ def test_rows_start_longest_first_by_their_last_run(tmp_path: Path) -> None:
     out.mkdir(parents=True)
     (out / "metrics.json").write_text('{"wall_seconds": 12.5}')
     assert reproduce.last_seconds(row, tmp_path) == 12.5
+
+
+def test_a_field_added_at_its_default_keeps_a_run_read_back(tmp_path: Path) -> None:
+    """A config field added after a run (with the default that keeps the old behaviour) does not make
+    the committed run another run; the same field set to something else does, as does a changed field."""
+    import dataclasses
+    import json
+
+    @dataclasses.dataclass
+    class Config:
+        seed: int = 0
+        noise: float = 0.0
+
+    (tmp_path / "metrics.json").write_text(json.dumps({"config": {"seed": 0}, "wall_seconds": 1.0}))
+    assert reproduce.previous_run(tmp_path, Config()) is not None
+    assert reproduce.previous_run(tmp_path, Config(noise=0.5)) is None, "a new field off its default is a new run"
+    assert reproduce.previous_run(tmp_path, Config(seed=1)) is None
