@@ -4,10 +4,10 @@ use (``reset``, ``step``, ``end_episodes``, ``state``) over a batch that lives i
 hw5's learning checks (``autograder/hw5_option_critic/probes.py``, four-rooms runs) and hw7's
 pipeline check (``autograder/hw7_divrs/probes.py``, the shadow grid) subclass :class:`ServedBatch`;
 only the probes of those checks import it. Every :meth:`~ServedBatch.reset` and
-:meth:`~ServedBatch.step` is one round trip to the grader (``autograder/grader/served.py``), which
-steps the real batch; states and actions are the ids the grader shows. The grader restarts the
-episodes that terminated or were truncated on each step and sends where they restarted;
-:meth:`~ServedBatch.end_episodes` applies it when the loop asks.
+:meth:`~ServedBatch.step` is one round trip to the grader (``environment.py`` of either assignment's
+autograder folder), which steps the real batch; states and actions are the ids the grader shows. The
+grader restarts the episodes that terminated or were truncated on each step and sends where they
+restarted; :meth:`~ServedBatch.end_episodes` applies it when the loop asks.
 
 The frames after the status byte, both graders alike (``n`` environments):
 
