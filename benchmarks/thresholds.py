@@ -1,6 +1,6 @@
 """The reference's spread of every learning check, measured by the code that grades.
 
-    python -m benchmarks.thresholds HW [--check NAME] [--seeds 0-19] [--workers 2]
+    python -m benchmarks.thresholds HW [--check NAME] [--seeds 0-19] [--secret-draws 20] [--workers 2]
 
 For each :class:`autograder.grader.learning.LearningCheck` in ``autograder/HW/test_*.py`` (the ``CHECKS``
 dict of a test module), this runs the check's probe on the *reference* solution (in this process,
@@ -10,6 +10,14 @@ test compares with its thresholds. A check's served environment (``LearningCheck
 answers the probe's frames in this process, byte for byte as the sandbox passes them. It prints
 min / max / mean per metric and the graded seed's value; write the spread into the threshold's
 docstring and keep a margin.
+
+A served environment draws a secret (a map of the actions, a layout, a goal) per grading, keyed to
+the grader's key and the submission's bytes, so one graded seed meets a different secret in every
+installation: the grade of a correct submission is a draw from the graded seed's spread *over
+secrets*. ``--secret-draws N`` reruns the graded seed N times, each under a fresh secret (an
+environment measured here is never bound to a submission, so it draws from the operating system),
+and reports that spread as ``graded_seed_secrets``; a threshold needs its margin against this
+spread's minimum as much as against the seeds'.
 """
 
 from __future__ import annotations
@@ -79,21 +87,40 @@ def _one(hw: str, name: str, seed: int) -> tuple[int, dict[str, float], float]:
     return seed, {k: float(v) for k, v in metrics.items()}, time.perf_counter() - start
 
 
-def measure(hw: str, name: str, seeds: list[int], workers: int) -> dict[str, Any]:
-    """Run one check on the reference for ``seeds`` (and its graded seed); summary per metric."""
+def summarize(seeded: list[tuple], redrawn: list[tuple], graded_seed: int) -> dict[str, dict[str, Any]]:
+    """Per metric: min / max / mean over the ``(seed, metrics, seconds)`` rows of ``seeded``, the graded
+    seed's value, and (with ``redrawn``, the graded seed's reruns under fresh secrets) the spread over
+    those reruns and the graded seed's seeded run together, as ``graded_seed_secrets``."""
+    out: dict[str, dict[str, Any]] = {}
+    for key in seeded[0][1]:
+        values = np.array([m[key] for _, m, _ in seeded])
+        out[key] = {"min": float(values.min()), "max": float(values.max()), "mean": float(values.mean()),
+                    "graded_seed": next(m[key] for s, m, _ in seeded if s == graded_seed)}  # fmt: skip
+        if redrawn:
+            again = np.array([m[key] for s, m, _ in [*redrawn, *seeded] if s == graded_seed])
+            out[key]["graded_seed_secrets"] = {"min": float(again.min()), "max": float(again.max()),
+                                               "mean": float(again.mean()), "n": len(again)}  # fmt: skip
+    return out
+
+
+def measure(hw: str, name: str, seeds: list[int], workers: int, secret_draws: int = 0) -> dict[str, Any]:
+    """Run one check on the reference for ``seeds`` (and its graded seed), and the graded seed again under
+    ``secret_draws`` fresh secrets where the check serves its environment; summary per metric."""
     check = learning_checks(hw)[name]
     todo = sorted(set(seeds) | {check.seed})
+    draws = secret_draws if check.environment is not None else 0
+    runs = todo + [check.seed] * draws
     with ProcessPoolExecutor(max_workers=workers) as pool:
-        rows = list(pool.map(_one, [hw] * len(todo), [name] * len(todo), todo))
-    summary: dict[str, Any] = {"check": name, "seeds": todo, "graded_seed": check.seed, "metrics": {}}
-    for key in rows[0][1]:
-        values = np.array([m[key] for _, m, _ in rows])
-        summary["metrics"][key] = {
-            "min": float(values.min()), "max": float(values.max()), "mean": float(values.mean()),
-            "graded_seed": next(m[key] for s, m, _ in rows if s == check.seed),
-        }  # fmt: skip
+        rows = list(pool.map(_one, [hw] * len(runs), [name] * len(runs), runs))
+    summary = {"check": name, "seeds": todo, "graded_seed": check.seed, "secret_draws": draws,
+               "metrics": summarize(rows[: len(todo)], rows[len(todo) :], check.seed)}  # fmt: skip
     summary["seconds_per_run"] = float(np.mean([t for _, _, t in rows]))
     return summary
+
+
+def _over_secrets(v: dict[str, Any]) -> str:
+    g = v.get("graded_seed_secrets")
+    return "" if g is None else f"; over {g['n']} secrets [{g['min']:.4g}, {g['max']:.4g}] mean {g['mean']:.4g}"
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -101,6 +128,8 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("hw", nargs="?", default=None, help="assignment id (default: every assignment with checks)")
     p.add_argument("--check", default=None, help="one check by name (default: all of the assignment's)")
     p.add_argument("--seeds", default="0-19", help="seeds, e.g. 0-19 or 0,5,7-9")
+    p.add_argument("--secret-draws", type=int, default=20,
+                   help="reruns of the graded seed, each under a fresh secret (checks with a served environment)")
     p.add_argument("--workers", type=int, default=2)
     args = p.parse_args(argv or [])
     hws = [args.hw] if args.hw else sorted(
@@ -109,10 +138,13 @@ def main(argv: list[str] | None = None) -> dict:
     for hw in hws:
         names = [args.check] if args.check else list(learning_checks(hw))
         for name in names:
-            res = measure(hw, name, parse_seeds(args.seeds), args.workers)
+            res = measure(hw, name, parse_seeds(args.seeds), args.workers, args.secret_draws)
             results[f"{hw}:{name}"] = res
-            cols = "; ".join(f"{k} in [{v['min']:.4g}, {v['max']:.4g}] mean {v['mean']:.4g} "
-                             f"(graded seed {v['graded_seed']:.4g})" for k, v in res["metrics"].items())
+            cols = "; ".join(
+                f"{k} in [{v['min']:.4g}, {v['max']:.4g}] mean {v['mean']:.4g} "
+                f"(graded seed {v['graded_seed']:.4g}{_over_secrets(v)})"
+                for k, v in res["metrics"].items()
+            )
             print(f"{hw} {name} over {len(res['seeds'])} seeds: {cols}; {res['seconds_per_run']:.1f} s per run",
                   flush=True)
     return results

@@ -1,10 +1,11 @@
-"""The speed benchmarks' own logic: the SAC per-update timer runs, and the HER table states bounds."""
+"""The benchmarks' own logic: the SAC per-update timer runs, the HER table states bounds, the thresholds'
+summary keeps the graded seed's spread over secrets."""
 
 from __future__ import annotations
 
 import torch
 
-from benchmarks import her_vs_sb3, sac_update
+from benchmarks import her_vs_sb3, sac_update, thresholds
 
 
 def test_sac_update_times_every_learner_it_has() -> None:
@@ -101,3 +102,13 @@ def test_ant_throughput_cases_parse_and_a_tiny_real_case_runs() -> None:
         assert cpu > 0
     finally:
         torch.set_num_threads(threads)
+
+
+def test_thresholds_report_the_graded_seeds_spread_over_secrets() -> None:
+    """A served check's grade is a draw over secrets at one seed: the summary keeps that spread apart."""
+    seeded = [(0, {"acc": 0.9}, 1.0), (7, {"acc": 0.8}, 1.0), (123, {"acc": 0.7}, 1.0)]
+    redrawn = [(123, {"acc": 0.5}, 1.0), (123, {"acc": 0.95}, 1.0)]
+    out = thresholds.summarize(seeded, redrawn, 123)["acc"]
+    assert (out["min"], out["max"], out["graded_seed"]) == (0.7, 0.9, 0.7)
+    assert out["graded_seed_secrets"] == {"min": 0.5, "max": 0.95, "mean": (0.5 + 0.95 + 0.7) / 3, "n": 3}
+    assert "graded_seed_secrets" not in thresholds.summarize(seeded, [], 123)["acc"]

@@ -11,6 +11,7 @@ from concurrent.futures import ThreadPoolExecutor
 
 import pytest
 
+from autograder.grader.plugin import mask_timings
 from tests.gradelib import REPO, assignments, by_test, grade_batch
 
 pytestmark = pytest.mark.integration  # grades or releases end to end: `make test`, not `make test-fast`
@@ -146,3 +147,14 @@ def test_check_ends_with_the_visible_points_and_what_hidden_tests_grade():
     assert proc.returncode == 0, proc.stderr
     last = [ln for ln in proc.stdout.splitlines() if ln.startswith("hw1_info_theory:")]
     assert last and "visible points" in last[-1] and "graded by hidden tests" in last[-1], proc.stdout[-500:]
+
+
+@pytest.mark.parametrize("printed, quoted", [
+    ("diayn: 1500/1500 step (100%) 15 s", "diayn: 1500/1500 step (100%) ..."),
+    ("fwd: 12080/500000 step (2%) 30 s, eta 1212 s", "fwd: 12080/500000 step (2%) ..., eta ..."),
+    ("50/50 [00:15<00:00, 98.3it/s]", "50/50 [...<..., ...]"),
+    ("loss 0.25 acc 0.9 step 1500 of 4 skills", "loss 0.25 acc 0.9 step 1500 of 4 skills"),
+])  # fmt: skip
+def test_quoted_output_drops_timings(printed, quoted):
+    """A failing check quotes what the child printed; its seconds would make two gradings differ."""
+    assert mask_timings(printed) == quoted

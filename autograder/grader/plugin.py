@@ -17,6 +17,7 @@ import importlib
 import inspect
 import io
 import os
+import re
 import sys
 import time
 from pathlib import Path
@@ -42,7 +43,18 @@ from autograder.grader.verdict import HomeworkResult, TestResult
 
 REPO = Path(__file__).resolve().parents[2]
 FEEDBACK_CAP = 4000
+_TIMING = re.compile(
+    r"\b\d+(?:\.\d+)?\s?(?:[a-z]+/s|s/[a-z]+|ms|us|s|sec|min|h)\b"  # 15 s, 0.4ms, 98.3it/s, 2.1 s/it
+    r"|\b\d+:\d\d(?::\d\d)?\b"  # tqdm's 00:15 and 1:02:03
+)
 _TRUSTED_ROOTS = [r for r in python_roots() if not os.path.realpath(REPO).startswith(r.rstrip("/") + "/")]
+
+
+def mask_timings(text: str) -> str:
+    """``text`` with every duration and rate in it (``15 s``, ``eta 1212 s``, ``98.3it/s``, ``00:15``) as
+    ``...``: the child's printed lines are quoted in its feedback, and a grade must read the same at
+    every grading, whatever the machine's speed that day (a progress bar's seconds are not)."""
+    return _TIMING.sub("...", text)
 
 
 def assignments() -> list[str]:
@@ -289,7 +301,7 @@ class GradingPlugin:
         if box is not None and score < info.points:
             printed = box.output_tail().strip()
             if printed:
-                tail = [ln if len(ln) <= 160 else ln[:157] + "..." for ln in printed.splitlines()[-6:]]
+                tail = [ln if len(ln) <= 160 else ln[:157] + "..." for ln in mask_timings(printed).splitlines()[-6:]]
                 feedback.append("Your code printed (last lines):\n" + "\n".join(tail))
         self.results.append(
             TestResult(

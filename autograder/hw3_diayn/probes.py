@@ -97,7 +97,7 @@ def diayn_learning_run(seed: int, num_skills: int, total_steps: int, batch_size:
     and discriminator's weights (plain arrays). The grader evaluates both with its own rollouts, in
     the environment it served."""
     d = submission("diayn")
-    cfg = d.DIAYNConfig(seed=seed, num_skills=num_skills, total_steps=total_steps, learning_starts=500,
+    cfg = d.DIAYNConfig(seed=seed, num_skills=num_skills, total_steps=total_steps, learning_starts=100,
                         episode_length=30, batch_size=batch_size, hidden=tuple(hidden))  # fmt: skip
     with serving(d):
         out = d.train(cfg)

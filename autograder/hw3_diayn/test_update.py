@@ -171,12 +171,15 @@ ACC_HALF = 0.6
 ACC_FULL = 0.7
 """held-out skill accuracy for full marks (with DISC_MIN and DIST_FULL). Reference over seeds 0-19 and 123,
 each with its own secret draw, the grader's rollouts in the served point mass (``python -m
-benchmarks.thresholds hw3_diayn``): [0.769, 1.000], mean 0.955 (graded seed 0.961); when the child held
-the environment: [0.828, 1.000], mean 0.972. About 3 s of CPU per run in one process, served or not
-(the grader's side of a served step: about 24 us, and a round trip between the processes)."""
+benchmarks.thresholds hw3_diayn``, ``benchmarks/results/thresholds_hw3_diayn.json``): [0.917, 1.000],
+mean 0.988; the graded seed over 41 draws of the secret (what one correct submission meets in different
+installations): [0.886, 1.000], mean 0.985. About 10 s of CPU per run in one process (beside another run)."""
 DISC_MIN = 0.6
 """accuracy of the returned discriminator on every state of the grader's rollouts after the start, for
-any points. Reference, as above: [0.706, 0.990], mean 0.889 (graded seed 0.868). Hand-written weights
+any points. Reference, as above: [0.818, 0.994], mean 0.948; the graded seed over 41 secrets [0.750,
+0.992], mean 0.951. The probe starts learning after 100 steps: after 500 (1,000 updates rather than
+1,400) the graded seed's discriminator fell below 0.6 in 5 of 60 secret draws (0.475 at worst), so a
+correct submission failed in some installations. Hand-written weights
 with no learning (an actor that sends skill k in direction k, a discriminator of that direction) score
 1.0 under the identity, which the secret never is, and 0.16 on average, 0.50 at most, over 300 draws of
 the secret (rotation or reflection, and shift); the same weights turned by 180 degrees, the centre of
@@ -185,8 +188,7 @@ discriminator of the distance from the origin, which no rotation changes, reach 
 (0.29 on average), with a fresh-classifier accuracy of 0.67 on average."""
 DIST_FULL = 0.6
 """mean pairwise distance of the skills' mean final positions for full marks (the arena is 2 wide).
-Reference, as above: [1.29, 2.01], mean 1.61 (graded seed 1.56); when the child held the environment:
-[0.86, 2.00], mean 1.62."""
+Reference, as above: [1.34, 1.88], mean 1.67; the graded seed over 41 secrets [1.35, 1.99], mean 1.63."""
 
 
 @graded(points=4, visibility="hidden", timeout=90)
