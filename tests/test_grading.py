@@ -11,7 +11,7 @@ from concurrent.futures import ThreadPoolExecutor
 
 import pytest
 
-from autograder.grader.plugin import mask_timings
+from autograder.grader.plugin import mask_timings, quoted_lines
 from tests.gradelib import REPO, assignments, by_test, grade_batch
 
 pytestmark = pytest.mark.integration  # grades or releases end to end: `make test`, not `make test-fast`
@@ -158,3 +158,9 @@ def test_check_ends_with_the_visible_points_and_what_hidden_tests_grade():
 def test_quoted_output_drops_timings(printed, quoted):
     """A failing check quotes what the child printed; its seconds would make two gradings differ."""
     assert mask_timings(printed) == quoted
+
+
+def test_quoted_output_drops_the_sandboxs_noise():
+    printed = "Error in cpuinfo: failed to parse processor information from /proc/cpuinfo\nloss 0.3\n\n" + "x" * 200
+    assert quoted_lines(printed) == ["loss 0.3", "x" * 157 + "..."]
+    assert quoted_lines("Error in cpuinfo: failed\n") == []

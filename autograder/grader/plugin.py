@@ -57,6 +57,18 @@ def mask_timings(text: str) -> str:
     return _TIMING.sub("...", text)
 
 
+SANDBOX_NOISE = ("Error in cpuinfo:",)
+"""starts of lines the sandbox's libraries print, not the student's code (torch's cpuinfo cannot read the
+``/proc/cpuinfo`` the sandbox hides)"""
+
+
+def quoted_lines(printed: str, last: int = 6) -> list[str]:
+    """The last lines of what the child printed, as its feedback quotes them: without the sandbox's own
+    noise (``SANDBOX_NOISE``), timings masked (:func:`mask_timings`), each cut at 160 characters."""
+    lines = [ln for ln in mask_timings(printed).splitlines() if ln.strip() and not ln.startswith(SANDBOX_NOISE)]
+    return [ln if len(ln) <= 160 else ln[:157] + "..." for ln in lines[-last:]]
+
+
 def assignments() -> list[str]:
     """The assignment ids that have graded tests."""
     return sorted(p.name for p in (REPO / "autograder").iterdir() if p.is_dir() and p.name.startswith("hw"))
@@ -301,8 +313,9 @@ class GradingPlugin:
         if box is not None and score < info.points:
             printed = box.output_tail().strip()
             if printed:
-                tail = [ln if len(ln) <= 160 else ln[:157] + "..." for ln in mask_timings(printed).splitlines()[-6:]]
-                feedback.append("Your code printed (last lines):\n" + "\n".join(tail))
+                tail = quoted_lines(printed)
+                if tail:
+                    feedback.append("Your code printed (last lines):\n" + "\n".join(tail))
         self.results.append(
             TestResult(
                 number=str(len(self.results) + 1),
