@@ -103,16 +103,16 @@ CHECKS = {"two_arm": LearningCheck("soft_dqn_two_arm", {"alpha": ALPHA, "gamma":
                                    served_two_arm_chain(TOTAL_STEPS, GAMMA, ALPHA, TIME_LIMIT))}  # fmt: skip
 
 TWO_ARM_THRESHOLD = 0.02
-"""max |Q - Q*| at the chain's state, Q* of the secret rewards. The problem is noiseless, so the
-reference's error is tiny: over seeds 0-19 (4 is graded), each with its own secret draw, in the served
-chain (``python -m benchmarks.thresholds hw2_soft_q --check two_arm``): [3.5e-6, 8.5e-6], mean 5.9e-6
-(graded seed 4.5e-6); with the public rewards (1, 0) it was [2.9e-6, 4.0e-6]. At the worst corners of
-the secret range, a hard max target is off by 0.079 (gap 2.5) and a truncation stored as termination
-by 0.19 (better arm 0.5, gap 2.5), so both fail at every draw. The threshold was 0.1 while the rewards
-were public; at 0.02 a guessed network lands within it for about 1 draw in 10,000 (Q* of the secret
-rewards is uniform over 15 units of area, the box around a guess is 0.04 wide), and the network set by
-hand to the public chain's Q* is off by at least 0.5 (the draw keeps that distance; median 1.95 over
-2,000 draws)."""
+"""max |Q - Q*| at the chain's state, Q* of the secret rewards. The problem is noiseless, so the reference's
+error is tiny: over seeds 0-19 (4 is graded), each with its own secret draw, in the served chain (``python -m
+benchmarks.thresholds hw2_soft_q --check two_arm``): [3.5e-6, 8.5e-6], mean 5.9e-6 (graded seed 4.5e-6); the
+graded seed under 21 secret draws [1.9e-6, 8.5e-6] (``--secret-draws 20``,
+``benchmarks/results/thresholds_secrets.json``); with the public rewards (1, 0) it was [2.9e-6, 4.0e-6]. At
+the worst corners of the secret range, a hard max target is off by 0.079 (gap 2.5) and a truncation stored as
+termination by 0.19 (better arm 0.5, gap 2.5), so both fail at every draw. The threshold was 0.1 while the
+rewards were public; at 0.02 a guessed network lands within it for about 1 draw in 10,000 (Q* of the secret
+rewards is uniform over 15 units of area, the box around a guess is 0.04 wide), and the network set by hand to
+the public chain's Q* is off by at least 0.5 (the draw keeps that distance; median 1.95 over 2,000 draws)."""
 
 
 # 90 s: the 3,000 steps and 601 resets are 3,601 round trips to the grader, about 0.5 s of CPU (the grading

@@ -60,7 +60,8 @@ TABULAR_THRESHOLD = 0.12
 0-19 in the served gridworld (``python -m benchmarks.thresholds hw2_soft_q --check tabular``):
 [0.023, 0.047], median 0.031 (graded seeds 11 and 12: 0.040 and 0.030), every non-terminal pair
 visited, so the worst seed is 2.5x under the threshold. The secret relabelling of the cells does not
-change a seed's value (an exact symmetry of the given loop); the per-cell action shuffle makes each
+change a seed's value (an exact symmetry of the given loop: seed 11 under 21 secret draws gives 0.0404
+each, ``benchmarks/results/thresholds_secrets.json``); the per-cell action shuffle makes each
 seed's value that of another draw of the same distribution. When the child held the gridworld:
 [0.025, 0.068], median 0.035. The soft and hard optimal Q differ by up to 0.82 here, so a hard-max
 target fails by far; soft value iteration's Q* from the public model, handed back with made-up visits,

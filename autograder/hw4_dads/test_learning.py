@@ -74,18 +74,19 @@ CHECKS = {"dads": LearningCheck("dads_learning_run", SMALL, 2020, dads_metrics,
                                                  env_kwargs={"size": 10.0}))}
 
 REWARD_MIN = 0.4
-"""held-out DADS reward for its points (ceiling log 4 = 1.39; skills the model cannot tell apart
-score 0). Reference over seeds 0-19 and 2020, twice, each run with its own secret draw, the grader's
-rollouts in the served point mass (``python -m benchmarks.thresholds hw4_dads``): [0.574, 0.953], means
-0.841 and 0.809 (graded seed 0.905 and 0.948); when the child held the environment: [0.580, 0.975], mean
-0.821. About 7 s of CPU per run in one process, served or not (6.5-7.1 s served, 6.5-6.9 s with the
-environment in the child, three runs each of the graded seed). Hand-written weights with no learning
-(constant per-skill actions, a model of their unrotated displacements) score log 4 under the identity,
-which the secret never is, and -69 at most (-114 on average) over 1,000 draws of the secret; turned by
-180 degrees, the centre of the rotations drawn, they reach the threshold in 21% of 1,000 draws. What no
-secret map changes: one skill that stands still beside three the model cannot tell apart (rings of
-the same radius) scores 0.54 under the identity and under 50 draws alike; its plans stand still
-(normalised distance 1.0): so these 2 points also need plans that move (USABLE_MAX)."""
+"""held-out DADS reward for its points (ceiling log 4 = 1.39; skills the model cannot tell apart score 0). Reference
+over seeds 0-19 and 2020, twice, each run with its own secret draw, the grader's rollouts in the served point mass
+(``python -m benchmarks.thresholds hw4_dads``): [0.574, 0.953], means 0.841 and 0.809 (graded seed 0.905 and 0.948);
+when the child held the environment: [0.580, 0.975], mean 0.821; the graded seed over 21 draws of the secret
+(``--seeds 2020 --secret-draws 20``, ``benchmarks/results/thresholds_secrets.json``: what one correct submission
+meets in different installations): [0.690, 0.919], mean 0.843. About 7 s of CPU per run in one process, served or
+not (6.5-7.1 s served, 6.5-6.9 s with the environment in the child, three runs each of the graded seed).
+Hand-written weights with no learning (constant per-skill actions, a model of their unrotated displacements) score
+log 4 under the identity, which the secret never is, and -69 at most (-114 on average) over 1,000 draws of the
+secret; turned by 180 degrees, the centre of the rotations drawn, they reach the threshold in 21% of 1,000 draws.
+What no secret map changes: one skill that stands still beside three the model cannot tell apart (rings of the same
+radius) scores 0.54 under the identity and under 50 draws alike; its plans stand still (normalised distance 1.0): so
+these 2 points also need plans that move (USABLE_MAX)."""
 USABLE_MAX = 0.9
 """normalised distance below which the skills count as usable for REWARD_MIN's points: a predictable
 skill that stands still is predictable under any secret map, so the held-out reward alone can be had
@@ -94,7 +95,8 @@ DISTANCE_MAX = 0.65
 """normalised distance of the grader's planner with the returned model and skills, for its points
 (1 for standing still, about 1.1 for random skills). Reference, as above: [0.296, 0.565], means 0.336
 and 0.341 (graded seed 0.304 and 0.314); when the child held the environment: [0.297, 0.455], mean
-0.339 (the threshold was 0.6 then; one secret draw of the 42 reached 0.565). The hand-written weights
+0.339 (the threshold was 0.6 then; one secret draw of the 42 reached 0.565); the graded seed over 21
+secrets: [0.301, 0.535], mean 0.339. The hand-written weights
 above: 0.31 under the identity, 0.80 at least (1.63 on average) over the 1,000 draws; turned by 180
 degrees they reach the threshold in 30% of the draws."""
 

@@ -76,7 +76,10 @@ CHECKS = {
 
 OC_STEPS = 100
 """option-critic steps per evaluation episode, for 2 of 3 points. Reference over seeds 0-19 and 2024:
-[51.96, 61.87], mean 56.1 (graded seed 55.6); served runs, graded seed: 57.1."""
+[51.96, 61.87], mean 56.1 (graded seed 55.6); served runs, graded seed: 57.1. The served grid's secret
+labels of the states relabel a table and change nothing the grader measures: 21 secret draws of the graded
+seed give 57.13 each (as do AC-PG's 35.89 and SARSA's 49.53; ``--secret-draws 20``,
+``benchmarks/results/thresholds_secrets.json``)."""
 BETA_STD = 0.004
 """std over states and options of the run-averaged terminations, which must move away from 0.5.
 Reference: [0.0105, 0.0120] (mean of beta in [0.5045, 0.5051]); served runs, graded seed: 0.0112
@@ -90,7 +93,7 @@ served runs, graded seed: 49.5."""
 RECOVER_STEPS = 150
 """option-critic steps per evaluation episode to the moved goal, 50 episodes after the move.
 Reference over seeds 0-19 and 77: [55.3, 72.2], mean 61.6 (graded seed 58.8); served runs, graded
-seed: 61.3. Options that never adapted would need hundreds."""
+seed: 61.3 (61.26 under each of 21 secret draws). Options that never adapted would need hundreds."""
 
 
 @graded(points=3, visibility="visible", timeout=180)

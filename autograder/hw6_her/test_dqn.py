@@ -65,7 +65,8 @@ BITFLIP_THRESHOLD = 0.6
 """greedy success rate on 10 bits after 40 cycles, on 200 goals of the grader's environment. Reference
 over seeds 0-19 and 3 (the graded one), each with its own secret draw, in the served environment
 (``python -m benchmarks.thresholds hw6_her``): [0.870, 0.955], mean 0.909 (graded seed 0.900; over
-eight draws of the secret the graded seed gave [0.880, 0.945]); about 7 s of CPU per run. When the
+21 draws of the secret the graded seed gave [0.875, 0.960], mean 0.909: ``--seeds 3 --secret-draws 20``,
+``benchmarks/results/thresholds_secrets.json``); about 7 s of CPU per run. When the
 child held the environment: [0.895, 0.960], mean 0.932. Without HER the same budget stays near 0;
 hand-written weights of "flip the first differing bit" reach at most 0.275 under a secret that swaps
 two bits, their best case, and 0.0008 on average (0.02 at most) over 200 draws of the secret."""

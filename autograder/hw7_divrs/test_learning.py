@@ -140,9 +140,10 @@ def test_divrs_pipeline(sub, grade):
     in [1.036, 1.265] nats, DIAYN in [0.337, 0.842], the difference in [0.351, 0.920] (mean 0.616).
     Before the grid was served (public goals and columns), re-measured the same way: R^2 in
     [0.906, 0.977] (mean 0.958), share in [0.0023, 0.0155], DIVRS in [1.11, 1.26], DIAYN in
-    [0.41, 0.81], the difference in [0.36, 0.82] (mean 0.60). Seed 2024 under nine secret draws:
-    R^2 in [0.941, 0.975], through psi_bar [0.807, 0.968], share [0.0029, 0.0059], DIVRS
-    [1.15, 1.26], DIAYN [0.47, 0.81], the difference [0.39, 0.78]. Thresholds: R^2 >= 0.8, through
+    [0.41, 0.81], the difference in [0.36, 0.82] (mean 0.60). Seed 2024 under 21 secret draws
+    (``--seeds 2024 --secret-draws 20``, ``benchmarks/results/thresholds_secrets.json``): R^2 in
+    [0.936, 0.985], through psi_bar [0.899, 0.983], share [0.0028, 0.0075], DIVRS [1.11, 1.27], DIAYN
+    [0.40, 0.87], the difference [0.34, 0.83] (mean 0.62). Thresholds: R^2 >= 0.8, through
     psi_bar >= 0.5, share <= 0.05, difference >= 0.15 with DIVRS >= 0.9. Seed 2024 in one process,
     both ends: 6.3-6.6 s of CPU in the child (5.9-6.5 s before serving), 0.17 s serving the grid and
     0.6 s of measurement in the grader (two other jobs on the machine's two cores).
