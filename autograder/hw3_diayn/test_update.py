@@ -173,7 +173,7 @@ ACC_FULL = 0.7
 each with its own secret draw, the grader's rollouts in the served point mass (``python -m
 benchmarks.thresholds hw3_diayn``, ``benchmarks/results/thresholds_hw3_diayn.json``): [0.917, 1.000],
 mean 0.988; the graded seed over 41 draws of the secret (what one correct submission meets in different
-installations): [0.886, 1.000], mean 0.985. About 10 s of CPU per run in one process (beside another run)."""
+installations): [0.886, 1.000], mean 0.985. About 10 s of wall time per run in one process, beside another run."""
 DISC_MIN = 0.6
 """accuracy of the returned discriminator on every state of the grader's rollouts after the start, for
 any points. Reference, as above: [0.818, 0.994], mean 0.948; the graded seed over 41 secrets [0.750,
