@@ -162,7 +162,9 @@ class AntConfig:
     """folder of the pipeline's resumable state (None: none): phase 1's result, each finished method's
     result, and each running skill method's SAC checkpoint (every 50,000 steps). A rerun of the same
     config (methods and workers may differ) reuses what is there and resumes what stopped, so the
-    table can be made one method at a time, over several sittings"""
+    table can be made one method at a time, over several sittings. Phase 1 does not depend on
+    ``skill_steps`` and SAC checkpoints resume up to a larger budget, so a copy of a finished folder
+    without its ``*.result.pkl`` files continues that table's methods to more skill steps"""
 
 
 # ---------------------------------------------------------------------------------------------
@@ -451,23 +453,27 @@ def _method_job(args: tuple) -> tuple[str, dict]:
     return method, result
 
 
-def _same_run(config: AntConfig) -> dict[str, Any]:
-    """What a saved phase or method must match: the config but the fields that only schedule the work."""
-    return {k: v for k, v in asdict(config).items() if k not in ("methods", "workers", "checkpoint_dir")}
+def _same_run(config: AntConfig, phase1: bool = False) -> dict[str, Any]:
+    """What a saved phase or method must match: the config but the fields that only schedule the work
+    (and, for phase 1, ``skill_steps``, which phase 1 does not read)."""
+    skip = ("methods", "workers", "checkpoint_dir") + (("skill_steps",) if phase1 else ())
+    return {k: v for k, v in asdict(config).items() if k not in skip}
 
 
-def _save(path: Path, config: AntConfig, value: Any) -> None:
+def _save(path: Path, config: AntConfig, value: Any, phase1: bool = False) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".tmp")
     with open(tmp, "wb") as f:
-        pickle.dump({"config": _same_run(config), "value": value}, f)
+        pickle.dump({"config": _same_run(config, phase1), "value": value}, f)
     os.replace(tmp, path)
 
 
-def _load(path: Path, config: AntConfig) -> Any:
+def _load(path: Path, config: AntConfig, phase1: bool = False) -> Any:
     with open(path, "rb") as f:
         saved = pickle.load(f)
-    if saved["config"] != _same_run(config):
+    if phase1:  # a folder written while phase 1's key still held skill_steps
+        saved["config"].pop("skill_steps", None)
+    if saved["config"] != _same_run(config, phase1):
         raise ValueError(f"{path} was made by another config; use another --checkpoint-dir or remove it")
     return saved["value"]
 
@@ -481,7 +487,7 @@ def train(config: AntConfig) -> dict:
         raise ValueError(f"unknown methods {bad}; choose from {METHODS}")
     phase1 = None if config.checkpoint_dir is None else Path(config.checkpoint_dir) / "phase1.pkl"
     if phase1 is not None and phase1.exists():
-        feats, states, coverage_xy, seconds = _load(phase1, config)
+        feats, states, coverage_xy, seconds = _load(phase1, config, phase1=True)
     else:
         rng = seed_everything(config.seed, torch_threads=1)
         seconds: dict[str, float] = {}
@@ -494,7 +500,7 @@ def train(config: AntConfig) -> dict:
         states = data["next_obs"][rng.permutation(len(data["next_obs"]))[:20_000]]
         coverage_xy = data["next_obs"][:, :2]
         if phase1 is not None:
-            _save(phase1, config, (feats, states, coverage_xy, seconds))
+            _save(phase1, config, (feats, states, coverage_xy, seconds), phase1=True)
     jobs = [(config, m, feats, states) for m in config.methods]
     results = dict(parallel_map(_method_job, [(j,) for j in jobs], config.workers))
     for m, r in results.items():

@@ -4,6 +4,7 @@ forms, frozen features, determinism, and both experiments end to end on tiny bud
 from __future__ import annotations
 
 import json
+import shutil
 from dataclasses import replace
 
 import numpy as np
@@ -229,9 +230,10 @@ def test_ant_pipeline_smoke(tmp_path):
         assert (tmp_path / f"{name}.png").exists(), name
 
 
-def _tiny_ant(**kw) -> ant.AntConfig:
+def _tiny_ant(skill_steps: int = 60, **kw) -> ant.AntConfig:
     return ant.AntConfig(coverage_envs=2, coverage_steps=60, coverage_episode_length=20, td_steps=3, td_batch_size=16,
-                         distill_steps=3, hidden=(16,), embed_dim=8, head_hidden=(8,), num_skills=2, skill_steps=60,
+                         distill_steps=3, hidden=(16,), embed_dim=8, head_hidden=(8,), num_skills=2,
+                         skill_steps=skill_steps,
                          episode_length=15, eval_goals=2, eval_episodes=2,
                          sac=replace(ant.ant_sac(), learning_starts=30, batch_size=16, buffer_size=200, hidden=(16,)),
                          **kw)  # fmt: skip
@@ -249,3 +251,10 @@ def test_ant_pipeline_builds_the_table_one_method_at_a_time(tmp_path):
     assert (tmp_path / "diayn.result.pkl").exists()
     with pytest.raises(ValueError, match="another config"):
         ant.train(_tiny_ant(methods=("diayn",), checkpoint_dir=str(tmp_path), gamma=0.9))
+    # a longer skill phase reuses phase 1 (which does not read skill_steps), not the shorter results
+    longer = tmp_path.parent / "longer"
+    longer.mkdir()
+    shutil.copy(tmp_path / "phase1.pkl", longer / "phase1.pkl")
+    more = ant.train(_tiny_ant(methods=("fwd_mi_xy",), checkpoint_dir=str(longer), skill_steps=90))
+    assert more["phase_seconds"]["coverage"] == first["phase_seconds"]["coverage"]
+    assert more["results"]["fwd_mi_xy"]["wall_seconds"] != first["results"]["fwd_mi_xy"]["wall_seconds"]
