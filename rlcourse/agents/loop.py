@@ -65,7 +65,8 @@ class SACTrainConfig(SACConfig):
     checkpoint: str | None = None
     """file of a resumable checkpoint (None: none). Written at the first episode end after every
     checkpoint_every steps; a run whose checkpoint exists resumes from it, step for step as if it
-    had not stopped (the same config; only total_steps may grow)"""
+    had not stopped (the same config; only total_steps may grow, and the checkpoint's path and the
+    saving and logging intervals may change)"""
     checkpoint_every: int = 100_000
     """environment steps between checkpoints (when checkpoint is set)"""
 
@@ -408,8 +409,13 @@ def _layers(env: gym.Env) -> list[gym.Env]:
     return layers
 
 
+#: fields a resumed run may change: the budget, and where and how often the run is saved and logged
+#: (none of them changes what a step computes; a checkpoint copied to another path still resumes)
+RESUMABLE_CHANGES = ("total_steps", "checkpoint", "checkpoint_every", "log_every")
+
+
 def _resumable_config(config: Any) -> dict[str, Any]:
-    return {k: v for k, v in dataclasses.asdict(config).items() if k != "total_steps"}
+    return {k: v for k, v in dataclasses.asdict(config).items() if k not in RESUMABLE_CHANGES}
 
 
 def save_checkpoint(config: SACTrainConfig, state: dict[str, Any], env: gym.Env, env_states: dict) -> None:
@@ -429,8 +435,10 @@ def load_checkpoint(config: SACTrainConfig, env: gym.Env) -> dict[str, Any]:
     as they were before the stopped run's last reset. Refuses a checkpoint of another config."""
     with open(config.checkpoint, "rb") as f:
         saved = _Unpickler(f, env).load()
-    if saved["config"] != _resumable_config(config):
-        diff = sorted(k for k in saved["config"] if saved["config"][k] != _resumable_config(config).get(k))
+    was = {k: v for k, v in saved["config"].items() if k not in RESUMABLE_CHANGES}  # older files kept them
+    now = _resumable_config(config)
+    if was != now:
+        diff = sorted(k for k in was.keys() | now.keys() if was.get(k) != now.get(k))
         raise ValueError(f"{config.checkpoint} is a checkpoint of another run (fields differ: {diff}); "
                          "remove it or use the same config")  # fmt: skip
     if saved["state"]["step"] > config.total_steps:

@@ -13,9 +13,10 @@ from solutions.hw3_diayn import diayn
 
 
 def _diayn(tmp_path, total: int, **kw) -> dict:
+    kw = {"checkpoint": str(tmp_path / "ckpt.pkl"), "checkpoint_every": 400, **kw}
     config = diayn.DIAYNConfig(num_skills=4, total_steps=total, learning_starts=300, episode_length=50,
                                hidden=(32, 32), batch_size=64, log_every=100, updates_per_step=0.5,
-                               update_every=10, checkpoint=str(tmp_path / "ckpt.pkl"), checkpoint_every=400, **kw)
+                               update_every=10, **kw)
     return diayn.train(config)
 
 
@@ -40,6 +41,17 @@ def test_a_resumed_run_is_the_run_that_did_not_stop(tmp_path, straight):
     for a, b in zip(_weights(resumed), _weights(straight), strict=True):
         np.testing.assert_array_equal(a, b)
     assert resumed["train_cpu_seconds"] > 0
+
+
+def test_a_moved_checkpoint_resumes_to_the_same_run(tmp_path, straight):
+    """Where a checkpoint lives and how often it is written are not part of the run: a checkpoint
+    copied to another file resumes there, with another interval, to the straight run's weights."""
+    _diayn(tmp_path, 900)
+    (tmp_path / "ckpt.pkl").rename(tmp_path / "moved.pkl")
+    resumed = _diayn(tmp_path, 1200, checkpoint=str(tmp_path / "moved.pkl"), checkpoint_every=300)
+    assert resumed["returns"] == straight["returns"]
+    for a, b in zip(_weights(resumed), _weights(straight), strict=True):
+        np.testing.assert_array_equal(a, b)
 
 
 def test_a_checkpoint_of_another_config_is_refused(tmp_path):
