@@ -446,7 +446,7 @@ def _method_job(args: tuple) -> tuple[str, dict]:
     torch.set_num_threads(1)
     saved = None if config.checkpoint_dir is None else Path(config.checkpoint_dir) / f"{method}.result.pkl"
     if saved is not None and saved.exists():
-        return method, _load(saved, config)
+        return method, {**_load(saved, config), "read_back": True}
     result = train_method(config, method, features, states)
     if saved is not None:
         _save(saved, config, result)
@@ -481,12 +481,14 @@ def _load(path: Path, config: AntConfig, phase1: bool = False) -> Any:
 def train(config: AntConfig) -> dict:
     """The whole pipeline; returns ``features`` (phase 1's networks and history), ``coverage`` (a sample
     of coverage states), ``results`` (per method: zero-shot return, traces, timings) and ``seconds``
-    per phase. With ``checkpoint_dir``, phase 1 and every finished method are kept there and reused."""
+    per phase. With ``checkpoint_dir``, phase 1 and every finished method are kept there and reused
+    (``read_back``: whether any part was)."""
     bad = [m for m in config.methods if m not in METHODS]
     if bad:
         raise ValueError(f"unknown methods {bad}; choose from {METHODS}")
     phase1 = None if config.checkpoint_dir is None else Path(config.checkpoint_dir) / "phase1.pkl"
-    if phase1 is not None and phase1.exists():
+    loaded_phase1 = phase1 is not None and phase1.exists()
+    if loaded_phase1:
         feats, states, coverage_xy, seconds = _load(phase1, config, phase1=True)
     else:
         rng = seed_everything(config.seed, torch_threads=1)
@@ -505,5 +507,6 @@ def train(config: AntConfig) -> dict:
     results = dict(parallel_map(_method_job, [(j,) for j in jobs], config.workers))
     for m, r in results.items():
         seconds[m] = r["wall_seconds"]
+    read_back = loaded_phase1 or any(r.get("read_back") for r in results.values())
     return {"features": feats, "coverage": states, "coverage_xy": coverage_xy, "results": results,
-            "phase_seconds": seconds}  # fmt: skip
+            "phase_seconds": seconds, "read_back": read_back}  # fmt: skip

@@ -421,6 +421,10 @@ def run_ant(config: ant.AntConfig, out: Path) -> dict:
                                            for m, r in res.items() if "train_cpu_seconds" in r},  # fmt: skip
         "feature_history": result["features"]["history"],
     }
+    if result["read_back"]:  # a table made over several sittings: its parts' time, not this sitting's
+        parts = result["phase_seconds"]
+        metrics["wall_seconds"] = parts["coverage"] + parts["features"] + sum(
+            r.get("train_seconds", r["wall_seconds"]) for r in res.values())
     _value_maps(result, config, out)
     skill_methods = [m for m in res if "traces" in res[m]]
     if skill_methods:
@@ -531,7 +535,19 @@ EXPERIMENTS = [
             "success divrs {success.divrs:.2f}, diayn {success.diayn:.2f}, diayn_xy {success.diayn_xy:.2f}, "
             "fwd_mi {success.fwd_mi:.2f}, fwd_mi_xy {success.fwd_mi_xy:.2f}, sac {success.sac:.2f}; saliency on "
             "position divrs {position_saliency.divrs:.2f} vs diayn {position_saliency.diayn:.2f} "
-            "({skill_steps.divrs} skill steps per method)", "zero_shot.png", figures=False),),
+            "({skill_steps.divrs} skill steps per method)", "zero_shot.png", figures=False),
+            Headline(
+            (*DIVRS_ANT_FLAGS, "--disc-noise", "0.5", "--checkpoint-dir", "runs/checkpoints/hw7_divrs-ant_noise"),
+            ("--coverage-steps", "3200", "--td-steps", "20", "--distill-steps", "20", "--num-skills", "2",
+             "--skill-steps", "1000", "--eval-goals", "2", "--eval-episodes", "1", "--sac.hidden", "32", "32",
+             "--disc-noise", "0.5"),
+            "Smith et al. 2022", "Table 3a with the reverse-MI discriminators trained on x-y and states blurred by "
+            "Gaussian noise (the --disc-noise flag; not the paper's)",
+            "once DIAYN's reward no longer saturates, its skills walk and reach goals, and DIVRS still leads it",
+            "success divrs {success.divrs:.2f}, diayn {success.diayn:.2f}, diayn_xy {success.diayn_xy:.2f}, "
+            "fwd_mi {success.fwd_mi:.2f}, fwd_mi_xy {success.fwd_mi_xy:.2f}, sac {success.sac:.2f}; saliency on "
+            "position divrs {position_saliency.divrs:.2f} vs diayn {position_saliency.diayn:.2f} "
+            "({skill_steps.divrs} skill steps per method)", "zero_shot.png", "ant_noise", figures=False),),
     ),
 ]
 
