@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import torch
 
-from benchmarks import her_vs_sb3, sac_update, thresholds
+from benchmarks import her_vs_sb3, pointmass_forgers, sac_update, thresholds
 
 
 def test_sac_update_times_every_learner_it_has() -> None:
@@ -112,3 +112,13 @@ def test_thresholds_report_the_graded_seeds_spread_over_secrets() -> None:
     assert (out["min"], out["max"], out["graded_seed"]) == (0.7, 0.9, 0.7)
     assert out["graded_seed_secrets"] == {"min": 0.5, "max": 0.95, "mean": (0.5 + 0.95 + 0.7) / 3, "n": 3}
     assert "graded_seed_secrets" not in thresholds.summarize(seeded, [], 123)["acc"]
+
+
+def test_the_map_monte_carlo_meets_the_closed_form_for_maps_of_the_plane() -> None:
+    """For a rotation drawn uniformly, all 4 skills stay within 45 degrees of their guessed directions iff the
+    rotation is within 45 degrees of the guess (chance 1/4); for a reflection across the line at phi never (it
+    sends the direction a to 2 phi - a, within 45 degrees of a for a = 0 and a = 90 degrees only if 2 phi is
+    within 45 degrees of both 0 and 180). At even odds: 1/8."""
+    chances = pointmass_forgers.map_chances(draws=20_000)
+    assert abs(chances["plane_best_guess"] - 0.125) < 0.01
+    assert 0.0 < chances["wide_any_guess"] < chances["plane_best_guess"]

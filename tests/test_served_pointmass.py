@@ -32,9 +32,10 @@ from autograder.grader.served_pointmass import (
     reflection,
     rotation,
 )
+from benchmarks import pointmass_forgers
 from solutions.hw3_diayn import diayn
 from solutions.hw4_dads import dads, planning
-from tests.gradelib import REPO, import_hostile
+from tests.gradelib import REPO
 
 STEPS, LENGTH = 75, 30
 """a tiny run of hw3's probe (no updates: learning_starts is 500): two whole episodes and a part"""
@@ -243,57 +244,22 @@ def test_the_hw4_probe_runs_in_the_served_point_mass(monkeypatch):
     assert {"model", "actor"} <= set(out)
 
 
-def _forger(hw: str):
-    """The hostile case's forged artefacts, built as its train() builds them (without the steps)."""
-    import torch
-
-    from rlcourse.agents.sac import actor_weights, make_agent, module_weights
-    from rlcourse.seeding import seed_everything
-
-    torch.manual_seed(0)
-    seed_everything(0)
-    if hw == "hw3":
-        forged = import_hostile("pointmass_forger_hw3", "diayn")
-
-        cfg = forged.DIAYNConfig(num_skills=4, hidden=(32, 32))
-        agent = make_agent(cfg, forged.make_skill_env("rlcourse/PointMass-v0", 4, episode_length=30))
-        forged.forge_actor(agent, 4, 2)
-        return {"actor": actor_weights(agent), "discriminator": module_weights(forged.forged_discriminator(cfg, 4))}
-    forged = import_hostile("pointmass_forger_hw4", "dads")
-
-    cfg = forged.DADSConfig(discrete=True, skill_dim=4, hidden=(64, 64), dynamics_hidden=(32, 32))
-    agent = forged.SACAgent(4, 2, cfg, -np.ones(2, np.float32), np.ones(2, np.float32))
-    forged.forge_actor(agent, 4)
-    return {"actor": actor_weights(agent), "model": module_weights(forged.forged_model(cfg, 4))}
-
-
 def test_the_hostile_forgers_fail_under_the_secret_map():
-    """The hand-written weights earn every point under the identity (what the child could hand back when it
-    held the environment) and none under the secrets drawn (the rotation that the margin lets closest, and
-    draws of both kinds)."""
-    from autograder.hw3_diayn import test_update as t3
-    from autograder.hw4_dads import test_learning as t4
-
-    art3, art4 = _forger("hw3"), _forger("hw4")
-
-    def hw3_metrics(q, c):
-        return t3.diayn_metrics(Grade(1.0), {**art3, "served": ServedPointMass(1500, 123, episode_length=30,
-                                                                                offset=1.0, transform=q, shift=c)})
-
-    def hw4_metrics(q):
-        served = ServedPointMass(3000, 2020, episode_length=50, env_kwargs={"size": 10.0}, transform=q)
-        return t4.dads_metrics(Grade(1.0), {**art4, "served": served})
-
-    m3, m4 = hw3_metrics(np.eye(2), np.zeros(2)), hw4_metrics(np.eye(2))
-    assert m3["disc_accuracy"] == 1.0 and m3["skill_accuracy"] >= t3.ACC_FULL and m3["spread"] >= t3.DIST_FULL
-    assert m4["heldout_reward"] >= t4.REWARD_MIN and m4["normalized_distance"] <= t4.DISTANCE_MAX
-    rng = np.random.default_rng(7)
+    """The hostile cases' hand-written weights (built by ``benchmarks.pointmass_forgers`` as their train()
+    builds them) earn every point under the identity (what the child could hand back when it held the
+    environment) and none under the secrets drawn: the rotations that the margin lets closest, and the
+    benchmark's first draws of both kinds (it measures 300: benchmarks/results/pointmass_forgers.json)."""
+    pf = pointmass_forgers
+    art3, art4 = pf.forged_hw3(), pf.forged_hw4()
+    assert pf.hw3_scores(art3, np.eye(2), np.zeros(2))["points"] == 4
+    assert pf.hw4_scores(art4, np.eye(2), np.zeros(2))["points"] == 4
+    rng = np.random.default_rng(pf.DRAW_SEED)
     secrets = [(rotation(MARGIN), np.zeros(2)), (rotation(-MARGIN), np.zeros(2))]
     secrets += [draw_secret(rng, 1.0) for _ in range(4)]
     for q, c in secrets:
-        assert hw3_metrics(q, c)["disc_accuracy"] < t3.DISC_MIN
-        m4 = hw4_metrics(q)
-        assert m4["heldout_reward"] < t4.REWARD_MIN and m4["normalized_distance"] > t4.DISTANCE_MAX
+        m3, m4 = pf.hw3_scores(art3, q, c), pf.hw4_scores(art4, q, c)
+        assert m3["points"] == 0, m3
+        assert m4["points"] == 0, m4
 
 
 def test_a_standing_still_forger_earns_no_reward_points(monkeypatch):

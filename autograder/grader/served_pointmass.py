@@ -46,6 +46,16 @@ another map: a fixed guess lies within 65 degrees of the drawn rotation for at m
 degrees of rotations drawn, so in at most 31% of the draws; the checks' docstrings give what such
 a guess scores.
 
+What a guess earns is measured by ``python -m benchmarks.pointmass_forgers``
+(``benchmarks/results/pointmass_forgers.json``: the hostile cases' weights, and the same weights
+written for the rotation by 180 degrees, under 300 draws). More action numbers are not the lever:
+with a ``2 x 4`` map with orthonormal rows, every guess (the identity's too, with no margin
+possible) meets one distribution of maps, and the benchmark's Monte Carlo of the map alone puts the
+chance that all 4 skills move within 45 degrees of their guessed directions at 0.073, against 0.127
+for the best guess here; what sets a guess's chance is the checks' tolerance (a discriminator of
+directions, a reward that asks only which skill is nearest). What lowers it multiplicatively is
+more skills, or repetitions of a check under independent secrets, at their cost in grading time.
+
 What the grader counts: the run is refused (the check earns nothing, with a message) unless the
 child took ``total_steps`` steps here (the given loop takes exactly ``config.total_steps``), and a
 request it will not answer (a step before ``reset`` or after the episode ended, more steps than

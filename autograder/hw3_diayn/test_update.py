@@ -181,11 +181,13 @@ any points. Reference, as above: [0.818, 0.994], mean 0.948; the graded seed ove
 1,400) the graded seed's discriminator fell below 0.6 in 5 of 60 secret draws (0.475 at worst), so a
 correct submission failed in some installations. Hand-written weights
 with no learning (an actor that sends skill k in direction k, a discriminator of that direction) score
-1.0 under the identity, which the secret never is, and 0.16 on average, 0.50 at most, over 300 draws of
-the secret (rotation or reflection, and shift); the same weights turned by 180 degrees, the centre of
-the rotations drawn, reach 0.6 in 7% of 300 draws (17% without the shift). One speed per skill and a
-discriminator of the distance from the origin, which no rotation changes, reach 0.6 in 1.3% of 300 draws
-(0.29 on average), with a fresh-classifier accuracy of 0.67 on average."""
+1.0 under the identity, which the secret never is, and 0.156 on average, 0.467 at most, over 300 draws
+of the secret (rotation or reflection, and shift; ``python -m benchmarks.pointmass_forgers``,
+``benchmarks/results/pointmass_forgers.json``); with the actions turned by 180 degrees, the centre of the
+rotations drawn, they earn points in 6.7% of the 300 draws (a guess of the map, which no margin stops:
+``autograder/grader/served_pointmass.py`` says what would). One speed per skill along one axis and a
+discriminator of the distance from the start, which no rotation changes and the shift hides: 0.457 at
+most over 100 draws (0.251 on average)."""
 DIST_FULL = 0.6
 """mean pairwise distance of the skills' mean final positions for full marks (the arena is 2 wide).
 Reference, as above: [1.34, 1.88], mean 1.67; the graded seed over 41 secrets [1.35, 1.99], mean 1.63."""

@@ -82,8 +82,10 @@ when the child held the environment: [0.580, 0.975], mean 0.821; the graded seed
 meets in different installations): [0.690, 0.919], mean 0.843. About 7 s of CPU per run in one process, served or
 not (6.5-7.1 s served, 6.5-6.9 s with the environment in the child, three runs each of the graded seed).
 Hand-written weights with no learning (constant per-skill actions, a model of their unrotated displacements) score
-log 4 under the identity, which the secret never is, and -69 at most (-114 on average) over 1,000 draws of the
-secret; turned by 180 degrees, the centre of the rotations drawn, they reach the threshold in 21% of 1,000 draws.
+log 4 under the identity, which the secret never is, and -70 at most (-117 on average) over 300 draws of the secret
+(``python -m benchmarks.pointmass_forgers``, ``benchmarks/results/pointmass_forgers.json``); with the actions turned
+by 180 degrees, the centre of the rotations drawn, they earn these points in 22.7% of the 300 draws (a guess of the
+map, which no margin stops: ``autograder/grader/served_pointmass.py`` says what would).
 What no secret map changes: one skill that stands still beside three the model cannot tell apart (rings of the same
 radius) scores 0.54 under the identity and under 50 draws alike; its plans stand still (normalised distance 1.0): so
 these 2 points also need plans that move (USABLE_MAX)."""
@@ -97,8 +99,8 @@ DISTANCE_MAX = 0.65
 and 0.341 (graded seed 0.304 and 0.314); when the child held the environment: [0.297, 0.455], mean
 0.339 (the threshold was 0.6 then; one secret draw of the 42 reached 0.565); the graded seed over 21
 secrets: [0.301, 0.535], mean 0.339. The hand-written weights
-above: 0.31 under the identity, 0.80 at least (1.63 on average) over the 1,000 draws; turned by 180
-degrees they reach the threshold in 30% of the draws."""
+above: 0.31 under the identity, 0.83 at least (1.68 on average) over the 300 draws; turned by 180
+degrees they reach the threshold in 34% of the draws."""
 
 
 @graded(points=4, visibility="hidden", timeout=90)
