@@ -278,6 +278,14 @@ def heldout_accuracy(
     Episodes with an even ``episode`` index train an MLP classifier from scratch (full-batch Adam,
     features standardised on the training half); the odd ones test it, state by state.
     """
+    return float(heldout_correct(features, labels, episode, num_skills, seed, steps).float().mean())
+
+
+def heldout_correct(
+    features: np.ndarray, labels: np.ndarray, episode: np.ndarray, num_skills: int, seed: int, steps: int = 400
+) -> torch.Tensor:
+    """:func:`heldout_accuracy`'s verdicts: per state of the held-out (odd) episodes, in their order, a bool
+    tensor of whether the fresh classifier names its skill."""
     train, test = episode % 2 == 0, episode % 2 == 1
     if not train.any() or not test.any():
         raise ValueError("heldout_accuracy needs at least two episodes per skill (one to train, one to test)")
@@ -294,7 +302,7 @@ def heldout_accuracy(
         loss.backward()
         opt.step()
     with torch.no_grad():
-        return float((clf(x[test]).argmax(-1) == y[test]).float().mean())
+        return clf(x[test]).argmax(-1) == y[test]
 
 
 def mean_pairwise_distance(points: np.ndarray) -> float:
@@ -330,26 +338,33 @@ def evaluate_skills(
 
     Returns ``traces`` (per skill, a list of (T + 1, state_dim) arrays), ``final_positions``
     (K, len(position)) per-skill means, ``skill_accuracy`` (:func:`heldout_accuracy` on every
-    visited state after the start; None for one episode per skill), ``mean_pairwise_final_distance``
+    visited state after the start; None for one episode per skill), ``skill_accuracy_second_half``
+    (the same classifier's accuracy on the held-out states of each episode's second half, where skills
+    that start together have had time to part), ``mean_pairwise_final_distance``
     (between the skills' mean final positions) and ``final_spread`` (per skill, :func:`final_spread`).
     """
     traces = rollout_skills(policy, make_env, list(range(num_skills)), episodes, seed, deterministic)
-    feats, labels, eps = [], [], []
+    feats, labels, eps, late = [], [], [], []
     for z, tz in enumerate(traces):
         for e, states in enumerate(tz):
             f = states[1:] if features is None else states[1:, list(features)]
             feats.append(f)
             labels.append(np.full(len(f), z))
             eps.append(np.full(len(f), e))
+            late.append(np.arange(1, len(f) + 1) > len(f) / 2)
     pos = [i for i in position if i < traces[0][0].shape[1]]
     finals = np.array([np.mean([t[-1, pos] for t in tz], axis=0) for tz in traces])
-    acc = None  # one episode per skill leaves nothing to hold out
+    acc = acc_late = None  # one episode per skill leaves nothing to hold out
     if episodes >= 2:
-        acc = heldout_accuracy(np.concatenate(feats), np.concatenate(labels), np.concatenate(eps), num_skills, seed)
+        episode = np.concatenate(eps)
+        correct = heldout_correct(np.concatenate(feats), np.concatenate(labels), episode, num_skills, seed)
+        acc = float(correct.float().mean())
+        acc_late = float(correct[torch.as_tensor(np.concatenate(late)[episode % 2 == 1])].float().mean())
     return {
         "traces": traces,
         "final_positions": finals,
         "skill_accuracy": acc,
+        "skill_accuracy_second_half": acc_late,
         "mean_pairwise_final_distance": mean_pairwise_distance(finals),
         "final_spread": [final_spread(tz, pos) for tz in traces],
     }

@@ -246,6 +246,7 @@ def run_mujoco(config: DIAYNConfig, out: Path) -> dict:
     return {
         "curve": curve,
         "skill_accuracy": ev["skill_accuracy"],
+        "skill_accuracy_second_half": ev["skill_accuracy_second_half"],
         "random_policy_accuracy": rand["skill_accuracy"],
         "final_position_spread": spread,
         "random_policy_spread": rand_spread,

@@ -138,12 +138,35 @@ def test_evaluate_skills_of_distinct_directions():
     assert ev["mean_pairwise_final_distance"] > 1.0 and max(ev["final_spread"]) < 0.05
 
 
+class _Late(_Constant):
+    """Stands still for the first ``wait`` steps of every episode, then moves as :class:`_Constant`."""
+
+    def __init__(self, k: int, wait: int):
+        super().__init__(k)
+        self.wait, self.calls = wait, 0
+
+    def act(self, obs, deterministic=False):
+        self.calls += 1  # rollout_skills calls act once per step, all episodes in lockstep
+        moving = super().act(obs)
+        return moving if self.calls > self.wait else np.zeros_like(moving)
+
+
+def test_second_half_accuracy_scores_only_where_skills_have_parted():
+    """Skills that wait at the start for half of each episode: a fresh classifier cannot tell them apart
+    there, so the accuracy over every state stays well below the second half's."""
+    k = 4
+    make = partial(make_skill_env, "rlcourse/PointMass-v0", k, episode_length=10)
+    ev = evaluate_skills(_Late(k, wait=5), make, k, episodes=4, seed=0)
+    assert ev["skill_accuracy_second_half"] > 0.9
+    assert ev["skill_accuracy"] < ev["skill_accuracy_second_half"] - 0.2
+
+
 def test_evaluate_skills_with_one_episode_per_skill_has_no_accuracy():
     """One rollout per skill (SMERL's deterministic skills) leaves nothing to hold out."""
     k = 3
     make = partial(make_skill_env, "rlcourse/PointMass-v0", k, episode_length=10)
     ev = evaluate_skills(_Constant(k), make, k, episodes=1, seed=0, deterministic=True)
-    assert ev["skill_accuracy"] is None
+    assert ev["skill_accuracy"] is None and ev["skill_accuracy_second_half"] is None
     assert len(ev["traces"]) == k and all(len(tz) == 1 for tz in ev["traces"])
 
 
