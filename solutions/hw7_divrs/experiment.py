@@ -547,7 +547,19 @@ EXPERIMENTS = [
             "success divrs {success.divrs:.2f}, diayn {success.diayn:.2f}, diayn_xy {success.diayn_xy:.2f}, "
             "fwd_mi {success.fwd_mi:.2f}, fwd_mi_xy {success.fwd_mi_xy:.2f}, sac {success.sac:.2f}; saliency on "
             "position divrs {position_saliency.divrs:.2f} vs diayn {position_saliency.diayn:.2f} "
-            "({skill_steps.divrs} skill steps per method)", "zero_shot.png", "ant_noise", figures=False),),
+            "({skill_steps.divrs} skill steps per method)", "zero_shot.png", "ant_noise", figures=False),
+            Headline(
+            ("--seed", "0", "--skill-steps", "1000000", "--sac.updates-per-step", "0.25", "--sac.hidden", "128", "128",
+             "--disc-noise", "0.5", "--checkpoint-dir", "runs/checkpoints/hw7_divrs-ant_noise_1m"),
+            ("--coverage-steps", "3200", "--td-steps", "20", "--distill-steps", "20", "--num-skills", "2",
+             "--skill-steps", "2000", "--eval-goals", "2", "--eval-episodes", "1", "--sac.hidden", "32", "32",
+             "--disc-noise", "0.5"),
+            "Smith et al. 2022", "Table 3a as the row above with twice the skill steps (a third of the paper's 3M)",
+            "DIVRS's zero-shot success approaches the paper's with more skill steps, and stays ahead of DIAYN",
+            "success divrs {success.divrs:.2f}, diayn {success.diayn:.2f}, diayn_xy {success.diayn_xy:.2f}, "
+            "fwd_mi {success.fwd_mi:.2f}, fwd_mi_xy {success.fwd_mi_xy:.2f}, sac {success.sac:.2f}; saliency on "
+            "position divrs {position_saliency.divrs:.2f} vs diayn {position_saliency.diayn:.2f} "
+            "({skill_steps.divrs} skill steps per method)", "zero_shot.png", "ant_noise_1m", figures=False),),
     ),
 ]
 
