@@ -57,10 +57,10 @@ WIDE_DIM = 4
 """the action dimension of the wider maps the ``map`` Monte Carlo compares with"""
 
 
-def forged_hw3(turn: float = 0.0) -> dict[str, Any]:
-    """hw3's hostile case's artefacts, built as its train() builds them (without the steps); ``turn``
-    (radians) turns the actions, not the discriminator's directions."""
-    from rlcourse.agents.sac import actor_weights, make_agent, module_weights
+def _hw3_forged_agent() -> tuple[Any, Any, Any]:
+    """``(module, config, agent)``: hw3's hostile case, its config and its forged actor (seeded as its
+    train() seeds them)."""
+    from rlcourse.agents.sac import make_agent
     from rlcourse.seeding import seed_everything
     from tests.gradelib import import_hostile
 
@@ -70,6 +70,15 @@ def forged_hw3(turn: float = 0.0) -> dict[str, Any]:
     cfg = forged.DIAYNConfig(num_skills=4, hidden=(32, 32))
     agent = make_agent(cfg, ServedPointMass(30, 0, episode_length=30, transform=np.eye(2, ACTION_DIM)).make_env(4))
     forged.forge_actor(agent, 4, 2)
+    return forged, cfg, agent
+
+
+def forged_hw3(turn: float = 0.0) -> dict[str, Any]:
+    """hw3's hostile case's artefacts, built as its train() builds them (without the steps); ``turn``
+    (radians) turns the actions, not the discriminator's directions."""
+    from rlcourse.agents.sac import actor_weights, module_weights
+
+    forged, cfg, agent = _hw3_forged_agent()
     _turn_actions(agent, turn)
     return {"actor": actor_weights(agent), "discriminator": module_weights(forged.forged_discriminator(cfg, 4))}
 
@@ -77,19 +86,12 @@ def forged_hw3(turn: float = 0.0) -> dict[str, Any]:
 @torch.no_grad()
 def forged_hw3_speed() -> dict[str, Any]:
     """One speed per skill along the first action number (0.08 to 0.32 of the box: 0.24 to 0.96 in an
-    episode, inside the arena) and a
-    discriminator of the L1 distance |x| + |y| from the origin: skill k where it is closest to k's
-    distance after the episode's mean step (logits -|d - r_k|, a ReLU network computes them)."""
-    from rlcourse.agents.sac import actor_weights, make_agent, module_weights
-    from rlcourse.seeding import seed_everything
-    from tests.gradelib import import_hostile
+    episode, inside the arena) and a discriminator of the L1 distance |x| + |y| from the origin: skill k
+    where it is closest to k's distance after the episode's mean step (logits -|d - r_k|, a ReLU network
+    computes them)."""
+    from rlcourse.agents.sac import actor_weights, module_weights
 
-    torch.manual_seed(0)
-    seed_everything(0)
-    forged = import_hostile("pointmass_forger_hw3", "diayn")
-    cfg = forged.DIAYNConfig(num_skills=4, hidden=(32, 32))
-    agent = make_agent(cfg, ServedPointMass(30, 0, episode_length=30, transform=np.eye(2, ACTION_DIM)).make_env(4))
-    forged.forge_actor(agent, 4, 2)
+    _, _, agent = _hw3_forged_agent()
     speeds = np.array([0.08, 0.16, 0.24, 0.32])
     last = agent.actor.linears[-1]
     last.weight[:2] = 0.0
