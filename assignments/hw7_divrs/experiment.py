@@ -460,6 +460,15 @@ def run_ant(config: ant.AntConfig, out: Path) -> dict:
 #: ``python -m benchmarks.ant_throughput --levers``)
 DIVRS_ANT_FLAGS: tuple[str, ...] = ("--seed", "0", "--skill-steps", "500000", "--sac.updates-per-step", "0.25",
                                     "--sac.hidden", "128", "128")  # fmt: skip
+TABLE_3A_QUICK: tuple[str, ...] = ("--coverage-steps", "3200", "--td-steps", "20", "--distill-steps", "20",
+                                   "--num-skills", "2", "--skill-steps", "1000", "--eval-goals", "2",
+                                   "--eval-episodes", "1", "--sac.hidden", "32", "32")  # fmt: skip
+"""the quick flags of the Table 3a rows (``make reproduce QUICK=1``)"""
+TABLE_3A_OURS = ("success divrs {success.divrs:.2f}, diayn {success.diayn:.2f}, diayn_xy {success.diayn_xy:.2f}, "
+                 "fwd_mi {success.fwd_mi:.2f}, fwd_mi_xy {success.fwd_mi_xy:.2f}, sac {success.sac:.2f}; saliency on "
+                 "position divrs {position_saliency.divrs:.2f} vs diayn {position_saliency.diayn:.2f} "
+                 "({skill_steps.divrs} skill steps per method)")  # fmt: skip
+"""what the Table 3a rows report"""
 
 
 EXPERIMENTS = [
@@ -527,39 +536,25 @@ EXPERIMENTS = [
         "goal reaching (Table 3a); --checkpoint-dir DIR makes it resumable, one method at a time",
         headlines=(Headline(
             (*DIVRS_ANT_FLAGS, "--checkpoint-dir", "runs/checkpoints/hw7_divrs-ant"),
-            ("--coverage-steps", "3200", "--td-steps", "20", "--distill-steps", "20", "--num-skills", "2",
-             "--skill-steps", "1000", "--eval-goals", "2", "--eval-episodes", "1", "--sac.hidden", "32", "32"),
+            TABLE_3A_QUICK,
             "Smith et al. 2022", "Table 3a and Fig. 2 (Ant, zero-shot reaching of 10 unseen goals)",
             "DIVRS skills reach unseen goals as well as DIAYN with the hand-made x-y prior, far better than "
             "DIAYN, forward-MI DIAYN and SAC with the same budget",
-            "success divrs {success.divrs:.2f}, diayn {success.diayn:.2f}, diayn_xy {success.diayn_xy:.2f}, "
-            "fwd_mi {success.fwd_mi:.2f}, fwd_mi_xy {success.fwd_mi_xy:.2f}, sac {success.sac:.2f}; saliency on "
-            "position divrs {position_saliency.divrs:.2f} vs diayn {position_saliency.diayn:.2f} "
-            "({skill_steps.divrs} skill steps per method)", "zero_shot.png", figures=False),
+            TABLE_3A_OURS, "zero_shot.png", figures=False),
             Headline(
             (*DIVRS_ANT_FLAGS, "--disc-noise", "0.5", "--checkpoint-dir", "runs/checkpoints/hw7_divrs-ant_noise"),
-            ("--coverage-steps", "3200", "--td-steps", "20", "--distill-steps", "20", "--num-skills", "2",
-             "--skill-steps", "1000", "--eval-goals", "2", "--eval-episodes", "1", "--sac.hidden", "32", "32",
-             "--disc-noise", "0.5"),
+            (*TABLE_3A_QUICK, "--disc-noise", "0.5"),
             "Smith et al. 2022", "Table 3a with the reverse-MI discriminators trained on x-y and states blurred by "
             "Gaussian noise (the --disc-noise flag; not the paper's)",
             "once DIAYN's reward no longer saturates, its skills walk and reach goals, and DIVRS still leads it",
-            "success divrs {success.divrs:.2f}, diayn {success.diayn:.2f}, diayn_xy {success.diayn_xy:.2f}, "
-            "fwd_mi {success.fwd_mi:.2f}, fwd_mi_xy {success.fwd_mi_xy:.2f}, sac {success.sac:.2f}; saliency on "
-            "position divrs {position_saliency.divrs:.2f} vs diayn {position_saliency.diayn:.2f} "
-            "({skill_steps.divrs} skill steps per method)", "zero_shot.png", "ant_noise", figures=False),
+            TABLE_3A_OURS, "zero_shot.png", "ant_noise", figures=False),
             Headline(
             ("--seed", "0", "--skill-steps", "1000000", "--sac.updates-per-step", "0.25", "--sac.hidden", "128", "128",
              "--disc-noise", "0.5", "--checkpoint-dir", "runs/checkpoints/hw7_divrs-ant_noise_1m"),
-            ("--coverage-steps", "3200", "--td-steps", "20", "--distill-steps", "20", "--num-skills", "2",
-             "--skill-steps", "2000", "--eval-goals", "2", "--eval-episodes", "1", "--sac.hidden", "32", "32",
-             "--disc-noise", "0.5"),
+            (*TABLE_3A_QUICK, "--skill-steps", "2000", "--disc-noise", "0.5"),
             "Smith et al. 2022", "Table 3a as the row above with twice the skill steps (a third of the paper's 3M)",
             "DIVRS's zero-shot success approaches the paper's with more skill steps, and stays ahead of DIAYN",
-            "success divrs {success.divrs:.2f}, diayn {success.diayn:.2f}, diayn_xy {success.diayn_xy:.2f}, "
-            "fwd_mi {success.fwd_mi:.2f}, fwd_mi_xy {success.fwd_mi_xy:.2f}, sac {success.sac:.2f}; saliency on "
-            "position divrs {position_saliency.divrs:.2f} vs diayn {position_saliency.diayn:.2f} "
-            "({skill_steps.divrs} skill steps per method)", "zero_shot.png", "ant_noise_1m", figures=False),),
+            TABLE_3A_OURS, "zero_shot.png", "ant_noise_1m", figures=False),),
     ),
 ]
 
