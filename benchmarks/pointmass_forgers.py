@@ -9,7 +9,9 @@ forger below this draws ``--draws`` secrets (``draw_secret`` on a seeded generat
 for every forger), applies the graded test's own metrics to the forged weights in the point mass of
 each draw, and reports the metrics' spread and the share of draws in which the weights would earn
 points (the graded test's thresholds; the mean of a ``*_part`` key is the share of draws that pass
-that part's threshold):
+that part's threshold), and, under ``graded``, what the graded check gives: it runs once per
+independent secret draw (``LearningCheck.draws``) and grades the worst, so the draws here are graded
+in groups of that many:
 
 - ``hw3``: the hostile case's weights (``tests/malicious/pointmass_forger_hw3``: skill ``k`` acts
   in direction ``k``, a discriminator of that direction), written for the identity map;
@@ -145,7 +147,13 @@ def hw3_scores(art: dict, q: np.ndarray, c: np.ndarray) -> dict[str, float]:
 
     steps = t3.CHECKS["diayn"].kwargs["total_steps"]
     served = ServedPointMass(steps, 123, episode_length=30, offset=1.0, transform=q, shift=c)
-    m = t3.diayn_metrics(Grade(1.0), {**art, "served": served})
+    return hw3_points(t3.diayn_metrics(Grade(1.0), {**art, "served": served}))
+
+
+def hw3_points(m: dict[str, float]) -> dict[str, float]:
+    """hw3's metrics ``m`` (of one draw, or the worst of several) with the points the graded test gives."""
+    from autograder.hw3_diayn import test_update as t3
+
     half = m["skill_accuracy"] >= t3.ACC_HALF and m["disc_accuracy"] >= t3.DISC_MIN
     full = half and m["skill_accuracy"] >= t3.ACC_FULL and m["spread"] >= t3.DIST_FULL
     return {**m, "points": 2.0 * half + 2.0 * full, "disc_part": float(m["disc_accuracy"] >= t3.DISC_MIN)}
@@ -159,7 +167,13 @@ def hw4_scores(art: dict, q: np.ndarray, c: np.ndarray) -> dict[str, float]:
     check = t4.CHECKS["dads"]
     served = ServedPointMass(check.kwargs["total_steps"], check.seed, episode_length=50, env_kwargs={"size": 10.0},
                              transform=q)  # fmt: skip
-    m = t4.dads_metrics(Grade(1.0), {**art, "served": served})
+    return hw4_points(t4.dads_metrics(Grade(1.0), {**art, "served": served}))
+
+
+def hw4_points(m: dict[str, float]) -> dict[str, float]:
+    """hw4's metrics ``m`` (of one draw, or the worst of several) with the points the graded test gives."""
+    from autograder.hw4_dads import test_learning as t4
+
     grade = Grade(4.0)
 
     class Measured:
@@ -177,6 +191,24 @@ def hw4_scores(art: dict, q: np.ndarray, c: np.ndarray) -> dict[str, float]:
             "planner_part": float(m["normalized_distance"] <= t4.DISTANCE_MAX)}  # fmt: skip
 
 
+def graded_over_draws(rows: list[dict[str, float]], check: Any, points: Callable) -> dict[str, Any]:
+    """What the graded check gives the forger: it runs ``check.draws`` times, each under its own secret,
+    and grades each metric's worst draw. ``rows`` (one per secret) are grouped ``check.draws`` at a time
+    in order (independent draws, as the check's are), each group graded by ``points`` on its worst
+    metrics; ``expected`` is the one-draw share raised to ``check.draws``, what independence gives."""
+    r = check.draws
+    groups = [rows[i:i + r] for i in range(0, len(rows) - r + 1, r)]
+    graded = []
+    for g in groups:
+        worst = {k: g[0][k] for k in check.higher_is_better}
+        for row in g[1:]:
+            worst = {k: check.worse(k, worst[k], row[k]) for k in worst}
+        graded.append(points(worst)["points"])
+    one = float(np.mean([row["points"] > 0 for row in rows]))
+    return {"draws_per_grading": r, "gradings": len(groups), "gradings_with_points": int(sum(p > 0 for p in graded)),
+            "expected_share_with_points": one**r}  # fmt: skip
+
+
 def scan(name: str, art: dict, score: Callable, draws: int) -> dict[str, Any]:
     rng = np.random.default_rng(DRAW_SEED)
     rows, start = [], time.perf_counter()
@@ -189,10 +221,24 @@ def scan(name: str, art: dict, score: Callable, draws: int) -> dict[str, Any]:
         v = np.array([r[key] for r in rows])
         out[key] = {"min": float(v.min()), "max": float(v.max()), "mean": float(v.mean())}
     out["share_with_points"] = float(np.mean([r["points"] > 0 for r in rows]))
+    check, points = (_hw3_check(), hw3_points) if name.startswith("hw3") else (_hw4_check(), hw4_points)
+    out["graded"] = graded_over_draws(rows, check, points)
     print(f"{name}: {draws} draws, points in {out['share_with_points']:.3f} of them; "
           + ", ".join(f"{k} [{v['min']:.3f}, {v['max']:.3f}] mean {v['mean']:.3f}" for k, v in out.items()
-                      if isinstance(v, dict) and "mean" in v), flush=True)  # fmt: skip
+                      if isinstance(v, dict) and "mean" in v) + f"; graded: {out['graded']}", flush=True)  # fmt: skip
     return out
+
+
+def _hw3_check() -> Any:
+    from autograder.hw3_diayn import test_update as t3
+
+    return t3.CHECKS["diayn"]
+
+
+def _hw4_check() -> Any:
+    from autograder.hw4_dads import test_learning as t4
+
+    return t4.CHECKS["dads"]
 
 
 def map_chances(draws: int = 200_000, skills: int = 4, seed: int = 0) -> dict[str, float]:

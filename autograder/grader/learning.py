@@ -20,11 +20,19 @@ episodes there) earn nothing, and the rest are mapped back to the environment's 
 ``metrics`` sees them. ``python -m benchmarks.thresholds``
 runs the same probes on the reference solution over many seeds and the same ``metrics``, so the
 spread written in a threshold's docstring is measured by the code that grades.
+
+A served secret is one draw: a fixed guess of it (weights written for one map of the actions, say)
+passes a check in the share ``p`` of the draws that lie near the guess. A check with ``draws`` > 1
+trains and measures once per draw, each under its own independent secret (keyed to the draw:
+:attr:`ServedEnvironment.draw`), and hands the test each metric's worst draw (``higher_is_better``
+says which end is worst); a threshold on the worst holds in every draw, so the guess passes with
+``p ** draws`` while a learner passes whenever it learns. ``earns_nothing`` stops at a draw that
+already loses every point, so a failing run costs one draw.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -46,17 +54,51 @@ class LearningCheck:
     """``metrics(grade, out)``: the grader's measurements of the returned artefacts"""
     environment: Callable[[int], ServedEnvironment] | None = None
     """``environment(seed)``: the environment the grader serves the probe (None: the probe builds its own)"""
+    draws: int = 1
+    """independent secret draws of the served environment, each a run of the probe (module docstring)"""
+    higher_is_better: Mapping[str, bool] = field(default_factory=dict)
+    """per metric, whether a higher value is better: with ``draws`` > 1 the test sees each metric's worst draw"""
+    earns_nothing: Callable[[Mapping[str, float]], bool] | None = None
+    """``earns_nothing(worst)``: whether the worst metrics so far lose every point (the later draws are skipped)"""
+
+    def __post_init__(self) -> None:
+        if self.draws < 1:
+            raise ValueError(f"learning check {self.probe}: draws must be at least 1, not {self.draws}")
+        if self.draws > 1 and self.environment is None:
+            raise ValueError(f"learning check {self.probe}: draws > 1 needs a served environment to draw secrets")
 
     def run(self, sub: Any, grade: Grade, seed: int | None = None) -> dict[str, float]:
-        """Train in the sandbox (the student's code), measure in the grader; returns the metrics."""
+        """Train in the sandbox (the student's code), measure in the grader; returns the metrics (with
+        ``draws`` > 1, each metric's worst over the draws run, and ``draws_run``)."""
         if self.metrics is None:
             raise ValueError(f"learning check {self.probe} has no metrics")
         seed = self.seed if seed is None else seed
         if self.environment is None:
             return self.metrics(grade, sub.probe(self.probe, seed=seed, **self.kwargs))
+        if self.draws == 1:
+            return self.run_draw(sub, grade, seed, 0)
+        worst: dict[str, float] = {}
+        for draw in range(self.draws):
+            m = self.run_draw(sub, grade, seed, draw)
+            worst = dict(m) if not worst else {k: self.worse(k, worst[k], v) for k, v in m.items()}
+            worst["draws_run"] = draw + 1
+            if self.earns_nothing is not None and self.earns_nothing(worst):
+                break
+        return worst
+
+    def run_draw(self, sub: Any, grade: Grade, seed: int, draw: int) -> dict[str, float]:
+        """One run of the probe in the served environment under the secret of draw ``draw``."""
+        assert self.environment is not None and self.metrics is not None
         env = self.environment(seed)
+        env.draw = draw
         out = sub.probe(self.probe, seed=seed, serve=env, **self.kwargs)
         return self.metrics(grade, self.served(grade, env, out))
+
+    def worse(self, key: str, a: float, b: float) -> float:
+        """The worse of two draws' values of metric ``key``."""
+        if key not in self.higher_is_better:
+            raise KeyError(f"learning check {self.probe}: higher_is_better does not say which end of {key!r} is worse")
+        return min(a, b) if self.higher_is_better[key] else max(a, b)
 
     @staticmethod
     def served(grade: Grade, env: ServedEnvironment, out: Any) -> Any:

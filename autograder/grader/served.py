@@ -49,11 +49,14 @@ class ServedEnvironment:
         """the reasons of the refused requests, in order"""
         self._digest: Callable[[], str] | None = None
         self._label = ""
+        self.draw = 0
+        """which of a check's independent secret draws this run is (``LearningCheck.draws``): keys the secret"""
 
     def bind(self, digest: Callable[[], str], label: str) -> None:
         """Key :meth:`secret_rng` to the submission (``digest()``, asked when the secret is drawn) and
-        ``label`` (which check). ``Submission.probe`` binds every environment it serves."""
-        self._digest, self._label = digest, label
+        ``label`` (which check) and :attr:`draw` (draw 0 keys on ``label`` alone). ``Submission.probe``
+        binds every environment it serves."""
+        self._digest, self._label = digest, label if self.draw == 0 else f"{label}#draw{self.draw}"
 
     def secret_rng(self) -> np.random.Generator:
         """The generator of this environment's secrets: keyed by the grader's key, the submission and

@@ -162,8 +162,16 @@ def diayn_metrics(grade, out) -> dict[str, float]:
             "disc_accuracy": float((logits.argmax(-1).numpy() == skills).mean())}  # fmt: skip
 
 
+DRAWS = 2
+"""independent secret draws the check runs under, each a 1,500-step run graded on its worst draw: a guess of the
+secret that earns points in one draw with chance p earns them in both with p ** 2 (DISC_MIN gives p for the
+forgers measured: 0.067, so 0.0045), while the reference passed in every one of its draws (below)"""
+
 CHECKS = {"diayn": LearningCheck("diayn_learning_run", {"num_skills": 4, "total_steps": 1500}, 123, diayn_metrics,
-                                 served_pointmass(1500, episode_length=30, offset=1.0))}
+                                 served_pointmass(1500, episode_length=30, offset=1.0), draws=DRAWS,
+                                 higher_is_better={"skill_accuracy": True, "disc_accuracy": True, "spread": True},
+                                 earns_nothing=lambda m: not (m["skill_accuracy"] >= ACC_HALF
+                                                              and m["disc_accuracy"] >= DISC_MIN))}
 
 ACC_HALF = 0.6
 """held-out skill accuracy of the grader's fresh classifier for half the points, with DISC_MIN (chance is
@@ -184,8 +192,8 @@ with no learning (an actor that sends skill k in direction k, a discriminator of
 1.0 under the identity, which the secret never is, and 0.156 on average, 0.467 at most, over 300 draws
 of the secret (rotation or reflection, and shift; ``python -m benchmarks.pointmass_forgers``,
 ``benchmarks/results/pointmass_forgers.json``); with the actions turned by 180 degrees, the centre of the
-rotations drawn, they earn points in 6.7% of the 300 draws (a guess of the map, which no margin stops:
-``autograder/grader/served_pointmass.py`` says what would). One speed per skill along one axis and a
+rotations drawn, they earn points in 6.7% of the 300 draws (a guess of the map, which no margin stops), so
+in 0.067 ** 2 = 0.45% of the gradings, which take DRAWS = 2 independent draws. One speed per skill along one axis and a
 discriminator of the distance from the start, which no rotation changes and the shift hides: 0.457 at
 most over 100 draws (0.251 on average)."""
 DIST_FULL = 0.6
@@ -193,7 +201,7 @@ DIST_FULL = 0.6
 Reference, as above: [1.34, 1.88], mean 1.67; the graded seed over 41 secrets [1.35, 1.99], mean 1.63."""
 
 
-@graded(points=4, visibility="hidden", timeout=90)
+@graded(points=4, visibility="hidden", timeout=60 + 45 * DRAWS)
 def test_diayn_learns_distinct_skills(sub, grade):
     """DIAYN on PointMass (4 skills, 1500 steps): the skills are distinct, and your discriminator tells them apart
 
@@ -203,16 +211,18 @@ def test_diayn_learns_distinct_skills(sub, grade):
     counts. Networks from a run that did not take its 1500 steps there earn nothing. train() hands
     back the policy's and the discriminator's weights; the grader rolls the policy out itself (6
     episodes per skill, its own seeds) in the same environment, trains a fresh classifier on half of
-    the episodes, and scores your discriminator on every state the rollouts visit. Thresholds:
-    ACC_HALF, ACC_FULL, DISC_MIN and DIST_FULL below, with the reference's spread.
+    the episodes, and scores your discriminator on every state the rollouts visit. It does so DRAWS
+    times, each run under its own secret, and grades the worst run. Thresholds: ACC_HALF, ACC_FULL,
+    DISC_MIN and DIST_FULL below, with the reference's spread.
     """
     m = CHECKS["diayn"].run(sub, grade)
     acc, disc, dist = m["skill_accuracy"], m["disc_accuracy"], m["spread"]
+    worst = f" (the worst of {m['draws_run']} runs, each under its own secret map)" if m.get("draws_run", 1) > 1 else ""
     grade.part(
         2,
         acc >= ACC_HALF and disc >= DISC_MIN,
         f"held-out accuracy {acc:.2f} of a fresh classifier (want >= {ACC_HALF}; chance is 0.25) and accuracy "
-        f"{disc:.2f} of your discriminator on the grader's rollouts (want >= {DISC_MIN}): the skills are not "
+        f"{disc:.2f} of your discriminator on the grader's rollouts (want >= {DISC_MIN}){worst}: the skills are not "
         "distinguishable, or your discriminator does not tell them apart. Check the pseudo-reward's sign, that "
         "it is recomputed for every batch, and that the discriminator trains on the states it scores",
     )
@@ -220,5 +230,6 @@ def test_diayn_learns_distinct_skills(sub, grade):
         2,
         acc >= ACC_FULL and disc >= DISC_MIN and dist >= DIST_FULL,
         f"held-out accuracy {acc:.2f} (want >= {ACC_FULL}), your discriminator's accuracy {disc:.2f} (want >= "
-        f"{DISC_MIN}) and final-position spread {dist:.2f} (want >= {DIST_FULL}): the skills separate too little",
+        f"{DISC_MIN}) and final-position spread {dist:.2f} (want >= {DIST_FULL}){worst}: the skills separate too "
+        "little",
     )

@@ -69,9 +69,17 @@ def dads_metrics(grade: Grade, out: dict) -> dict[str, float]:
     return {"heldout_reward": float(reward.mean()), "normalized_distance": float(np.mean(nd))}
 
 
+DRAWS = 5
+"""independent secret draws the check runs under, each a 3,000-step run graded on its worst draw: a guess of the
+secret that earns points in one draw with chance p earns them in all five with p ** 5 (DISTANCE_MAX gives p for
+the forgers measured: 0.34, so 0.0045), while the reference passed in every one of its draws (below)"""
+
 CHECKS = {"dads": LearningCheck("dads_learning_run", SMALL, 2020, dads_metrics,
                                 served_pointmass(SMALL["total_steps"], episode_length=EPISODE_LENGTH,
-                                                 env_kwargs={"size": 10.0}))}
+                                                 env_kwargs={"size": 10.0}), draws=DRAWS,
+                                higher_is_better={"heldout_reward": True, "normalized_distance": False},
+                                earns_nothing=lambda m: not (m["normalized_distance"] <= DISTANCE_MAX or (
+                                    m["heldout_reward"] >= REWARD_MIN and m["normalized_distance"] <= USABLE_MAX)))}
 
 REWARD_MIN = 0.4
 """held-out DADS reward for its points (ceiling log 4 = 1.39; skills the model cannot tell apart score 0). Reference
@@ -85,7 +93,7 @@ Hand-written weights with no learning (constant per-skill actions, a model of th
 log 4 under the identity, which the secret never is, and -70 at most (-117 on average) over 300 draws of the secret
 (``python -m benchmarks.pointmass_forgers``, ``benchmarks/results/pointmass_forgers.json``); with the actions turned
 by 180 degrees, the centre of the rotations drawn, they earn these points in 22.7% of the 300 draws (a guess of the
-map, which no margin stops: ``autograder/grader/served_pointmass.py`` says what would).
+map, which no margin stops), so in 0.227 ** 5 = 0.06% of the gradings, which take DRAWS = 5 independent draws.
 What no secret map changes: one skill that stands still beside three the model cannot tell apart (rings of the same
 radius) scores 0.54 under the identity and under 50 draws alike; its plans stand still (normalised distance 1.0): so
 these 2 points also need plans that move (USABLE_MAX)."""
@@ -100,19 +108,21 @@ and 0.341 (graded seed 0.304 and 0.314); when the child held the environment: [0
 0.339 (the threshold was 0.6 then; one secret draw of the 42 reached 0.565); the graded seed over 21
 secrets: [0.301, 0.535], mean 0.339. The hand-written weights
 above: 0.31 under the identity, 0.83 at least (1.68 on average) over the 300 draws; turned by 180
-degrees they reach the threshold in 34% of the draws."""
+degrees they reach the threshold in 34% of the draws, so in 0.34 ** 5 = 0.45% of the gradings (DRAWS)."""
 
 
-@graded(points=4, visibility="hidden", timeout=90)
+@graded(points=4, visibility="hidden", timeout=60 + 30 * DRAWS)
 def test_dads_learns_predictable_skills(sub, grade):
     """DADS on PointMass (K = 4, 3,000 steps): the grader's rollouts are predictable and plannable
 
     Your train() takes its 3,000 steps in the grader's point mass, whose actions move the point by a
     secret rotation or reflection; the grader measures your model's held-out DADS reward on its own
-    rollouts of your policy there, and plans with your model in the same environment.
+    rollouts of your policy there, and plans with your model in the same environment. It does so
+    DRAWS times, each run under its own secret, and grades the worst run.
     """
     m = CHECKS["dads"].run(sub, grade)
     r, nd = m["heldout_reward"], m["normalized_distance"]
+    worst = f" (the worst of {m['draws_run']} runs, each under its own secret map)" if m.get("draws_run", 1) > 1 else ""
     still = "" if nd <= USABLE_MAX else (
         f"; and the planner with your skills gets no closer than standing still would (normalised distance "
         f"{nd:.2f} > {USABLE_MAX}): skills that stand still are predictable without learning, so the reward's "
@@ -120,14 +130,14 @@ def test_dads_learns_predictable_skills(sub, grade):
     grade.part(
         2,
         r >= REWARD_MIN and nd <= USABLE_MAX,
-        f"the held-out DADS reward of the grader's rollouts under your model is {r:.2f} (want >= {REWARD_MIN}; "
-        f"at most log 4 = 1.39){still}. If the reward is low, the skills are not both distinct and predictable: "
-        "check the reward's sign, that it is recomputed with the current model for every batch, and that the "
-        "model learns Delta = o(s') - o(s)",
+        f"the held-out DADS reward of the grader's rollouts under your model is {r:.2f}{worst} (want >= "
+        f"{REWARD_MIN}; at most log 4 = 1.39){still}. If the reward is low, the skills are not both distinct and "
+        "predictable: check the reward's sign, that it is recomputed with the current model for every batch, "
+        "and that the model learns Delta = o(s') - o(s)",
     )
     grade.part(
         2,
         nd <= DISTANCE_MAX,
-        f"planning with your model and skills reaches a normalised distance of {nd:.2f} (want <= {DISTANCE_MAX}; "
-        "1 is standing still): the model's predictions do not match what the skills do",
+        f"planning with your model and skills reaches a normalised distance of {nd:.2f}{worst} (want <= "
+        f"{DISTANCE_MAX}; 1 is standing still): the model's predictions do not match what the skills do",
     )
