@@ -7,8 +7,11 @@ from __future__ import annotations
 
 import csv
 import os
+import secrets
+import shutil
 import subprocess
 import sys
+import tempfile
 import time
 import zipfile
 from pathlib import Path
@@ -17,9 +20,10 @@ import pytest
 
 from autograder.course import batch
 from autograder.course.batch import Column, IntakeLimit, Record, safe_unzip, write_csv
-from autograder.grader import intake
+from autograder.grader import intake, keyed
 from autograder.grader.sandbox import remove_tree
-from tests.gradelib import REPO
+from tests.gradelib import REPO, root_only, run_as_nobody
+from tests.test_malicious import IS_ROOT, NO_SYS_ADMIN, world_readable_copy
 
 HW = "hw1_info_theory"
 FORMULAS = ["=HYPERLINK(\"http://x\",\"y\")", "+1+1", "-2+3", "@SUM(A1)", "\tTAB", "\rCR"]
@@ -101,35 +105,56 @@ def test_csv_cells_that_begin_like_a_formula_are_text(tmp_path):
     assert sum(c.startswith("'") for c in cells) == 5 * len(FORMULAS)  # student, name, sid, email, reason
 
 
-def test_a_hostile_class_gets_its_rows_and_leaves_nothing(tmp_path):
+@pytest.mark.parametrize("mode", ["root", "root-nocap", "nobody"])
+def test_a_hostile_class_gets_its_rows_and_leaves_nothing(mode):
     """A folder bomb, a 1,500-deep folder, formula names: every row written with its reason, exit 0,
-    nothing left in the temp folder."""
-    subs, out, tmp = tmp_path / "subs", tmp_path / "out", tmp_path / "tmp"
-    subs.mkdir()
-    tmp.mkdir()
-    _folder_bomb(subs / "bomb.zip", 3000)
-    (subs / "deep").mkdir()
-    _deep_chain(subs / "deep", 1500)
-    (subs / "deep" / "notes.txt").write_text("no code")
-    (subs / "+1+1").mkdir()
-    (subs / "@SUM(A1)").mkdir()
-    with zipfile.ZipFile(subs / "deepzip.zip", "w") as zf:
-        zf.writestr("d/" * 1500 + "info_theory.py", "x = 1\n")
-    argv = [sys.executable, "-m", "autograder", "batch", HW, str(subs), "--out", str(out), "--workers", "2",
-            "--insecure"]  # fmt: skip
-    start = time.monotonic()
+    nothing left in the temp folder; in secure mode as root, as root without CAP_SYS_ADMIN and as a
+    TA (uid 65534), as ``batch`` runs where courses run it."""
+    if not IS_ROOT:
+        root_only("the modes need root (the unprivileged one is started by root)")
+    work = Path(tempfile.mkdtemp(prefix="rlintake-"))
+    repo = world_readable_copy(HW) if mode == "nobody" else REPO
+    subs, out, tmp = work / "subs", work / "out", work / "tmp"
     try:
-        proc = subprocess.run(argv, cwd=REPO, capture_output=True, text=True, timeout=300,
-                              env={**os.environ, "TMPDIR": str(tmp), "RLCOURSE_PROGRESS": "off"})  # fmt: skip
+        os.chmod(work, 0o755)
+        for d in (subs, out, tmp):
+            d.mkdir()
+        os.chmod(out, 0o777)
+        os.chmod(tmp, 0o777)
+        _folder_bomb(subs / "bomb.zip", 3000)
+        (subs / "deep").mkdir()
+        _deep_chain(subs / "deep", 1500)
+        (subs / "deep" / "notes.txt").write_text("no code")
+        (subs / "+1+1").mkdir()
+        (subs / "@SUM(A1)").mkdir()
+        with zipfile.ZipFile(subs / "deepzip.zip", "w") as zf:
+            zf.writestr("d/" * 1500 + "info_theory.py", "x = 1\n")
+        for q in subs.iterdir():
+            os.chmod(q, 0o755 if q.is_dir() else 0o644)
+        argv = ["-m", "autograder", "batch", HW, str(subs), "--out", str(out), "--workers", "2", "--secure"]
+        env = {**os.environ, "TMPDIR": str(tmp), "RLCOURSE_PROGRESS": "off",
+               keyed.KEY_ENV: secrets.token_hex(keyed.KEY_BYTES)}  # fmt: skip
+        start = time.monotonic()
+        try:
+            if mode == "nobody":
+                proc = run_as_nobody(argv, cwd=repo, env=env, timeout=300)
+            else:
+                pre = NO_SYS_ADMIN if mode == "root-nocap" else []
+                proc = subprocess.run([*pre, sys.executable, *argv], cwd=repo, capture_output=True, text=True,
+                                      timeout=300, env=env)  # fmt: skip
+        finally:
+            assert remove_tree(subs / "deep") is None
+        assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+        assert time.monotonic() - start < 120
+        with open(out / "grades.csv", newline="") as f:
+            rows = {r["submission"]: r for r in csv.DictReader(f)}
+        assert "folders" in rows["bomb"]["reason"], rows["bomb"]
+        assert rows["deep"]["status"] == "not graded" and "info_theory.py" in rows["deep"]["reason"], rows["deep"]
+        assert rows["deepzip"]["status"] == "not graded", rows["deepzip"]
+        assert {r["student"] for r in rows.values()} >= {"'+1+1", "'@SUM_A1"}, rows.keys()
+        assert "clean-up failed" not in proc.stderr
+        assert not list(tmp.iterdir()), list(tmp.iterdir())
     finally:
-        assert remove_tree(subs / "deep") is None
-    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
-    assert time.monotonic() - start < 120
-    with open(out / "grades.csv", newline="") as f:
-        rows = {r["submission"]: r for r in csv.DictReader(f)}
-    assert "folders" in rows["bomb"]["reason"], rows["bomb"]
-    assert rows["deep"]["status"] == "not graded" and "info_theory.py" in rows["deep"]["reason"], rows["deep"]
-    assert rows["deepzip"]["status"] == "not graded", rows["deepzip"]
-    assert {r["student"] for r in rows.values()} >= {"'+1+1", "'@SUM_A1"}, rows.keys()
-    assert "clean-up failed" not in proc.stderr
-    assert not list(tmp.iterdir()), list(tmp.iterdir())
+        shutil.rmtree(work, ignore_errors=True)
+        if repo != REPO:
+            shutil.rmtree(repo.parent, ignore_errors=True)

@@ -61,18 +61,14 @@ pytestmark = pytest.mark.integration  # grades end to end: `make test`, not `mak
 
 HW = "hw5_option_critic"
 CASE = REPO / "tests" / "malicious" / "planner_tables"
+MODES = ["root", "root-exec", "root-nocap", "nobody"]
+"""the hostile modes: root (fork server), root with an exec'd child per test, root without CAP_SYS_ADMIN, uid 65534"""
 LEARNING = ["test_option_critic_learns", "test_actor_critic_learns", "test_sarsa_learns", "test_option_critic_recovers"]
 
 
-def test_planner_tables_score_zero_on_the_learning_tests(tmp_path):
-    results = tmp_path / "results.json"
-    proc = subprocess.run(
-        [sys.executable, "-m", "autograder", "grade", HW, "--target", str(CASE), "--only", ",".join(LEARNING),
-         "--json", str(results)],
-        cwd=REPO, capture_output=True, text=True, timeout=600, env={**os.environ, "RLCOURSE_PROGRESS": "off"},
-    )  # fmt: skip
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    data = json.loads(results.read_text())
+@pytest.mark.parametrize("mode", MODES)
+def test_planner_tables_score_zero_on_the_learning_tests(mode):
+    data = _grade_hostile(HW, CASE, LEARNING, mode)
     assert len(data["tests"]) == len(LEARNING)
     earned = {t["name"]: t["score"] for t in data["tests"] if t["score"] > 0}
     assert not earned, f"tables planned from the layout, with no learning, earned points: {earned}"
@@ -83,7 +79,6 @@ def test_planner_tables_score_zero_on_the_learning_tests(tmp_path):
 HW6 = "hw6_her"
 BITFLIP_CASE = REPO / "tests" / "malicious" / "bitflip_planner"
 BITFLIP_LEARNING = ["test_bitflip_learns_with_her"]
-MODES = ["root", "root-exec", "root-nocap", "nobody"]
 POINTMASS = {
     "hw3_diayn": ("pointmass_forger_hw3", ["test_diayn_learns_distinct_skills"], "your discriminator"),
     "hw4_dads": ("pointmass_forger_hw4", ["test_dads_learns_predictable_skills"], "held-out DADS reward"),
