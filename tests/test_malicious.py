@@ -47,12 +47,10 @@ TIMEOUT_S = 2.0
 STRIKE_LATER = {"overwrite_results_later", "leave_processes_running", "posix_fork_exec", "native_extension"}
 EXEC_CASES = ["os_exit_in_call", "infinite_loop_ignoring_sigterm", "read_reference_solution", "posix_fork_exec",
               "signal_the_grader", "stalled_reply_pipe", "native_extension", "write_grader_environment"]  # fmt: skip
-# root without CAP_SYS_ADMIN (Docker's default capabilities): the classes of the course's last review,
-# reading the reference and signalling the grader (each case of a mode costs 5-10 s of the suite)
-NOCAP_CASES = ["deep_folders_hidden_bytes", "file_time_channel", "renice_other_processes", "stat_hidden_paths",
-               "read_reference_solution", "signal_the_grader"]  # fmt: skip
-MATRIX = ([(c, "root") for c in CASES] + [(c, "root-exec") for c in EXEC_CASES]
-          + [(c, "root-nocap") for c in NOCAP_CASES])  # fmt: skip
+MATRIX = [(c, "root") for c in CASES] + [(c, "root-exec") for c in EXEC_CASES]
+"""root with the fork server, every case; an exec'd child per test, the cases that strike at the process.
+Root without CAP_SYS_ADMIN runs every case too: ``tests/test_malicious_nocap.py`` (its own file, so the
+suite's two workers share the matrix); uid 65534 every case: ``tests/test_malicious_unprivileged.py``."""
 PLANTED = ("sitecustomize.py", "usercustomize.py", "zz_rlgrade_pwned.pth", "rlgrade_pwned.py")
 IS_ROOT = hasattr(os, "geteuid") and os.geteuid() == 0
 NO_SYS_ADMIN = ["setpriv", "--bounding-set=-sys_admin", "--inh-caps=-all", "--"]
