@@ -24,7 +24,8 @@ from pathlib import Path
 import pytest
 
 from autograder.course.bundle import build
-from tests.gradelib import REPO
+from tests.gradelib import REPO, root_only
+from tests.test_malicious import IS_ROOT, NO_SYS_ADMIN
 
 pytestmark = pytest.mark.integration  # grades or releases end to end: `make test`, not `make test-fast`
 
@@ -133,13 +134,14 @@ def _gradescope_root(tmp_path: Path, hw: str, bundles: dict[str, Path]) -> Path:
     return root
 
 
-def _run(root: Path, submission: Path | None = None) -> tuple[dict, str]:
-    """Put ``submission``'s files in ``submission/`` and run ``run_autograder`` from the root."""
+def _run(root: Path, submission: Path | None = None, pre: tuple[str, ...] = ()) -> tuple[dict, str]:
+    """Put ``submission``'s files in ``submission/`` and run ``run_autograder`` from the root (under the
+    command prefix ``pre``: ``NO_SYS_ADMIN`` for a container's default capabilities)."""
     if submission is not None:
         shutil.rmtree(root / "submission")
         shutil.copytree(submission, root / "submission", ignore=shutil.ignore_patterns("__pycache__"))
-    proc = subprocess.run([str(root / "run_autograder")], cwd=root, env=_env(root), capture_output=True, text=True,
-                          timeout=600)  # fmt: skip
+    proc = subprocess.run([*pre, str(root / "run_autograder")], cwd=root, env=_env(root), capture_output=True,
+                          text=True, timeout=600)  # fmt: skip
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
     path = root / "results" / "results.json"
     assert path.exists(), proc.stdout[-2000:] + proc.stderr[-2000:]
@@ -160,8 +162,17 @@ def _points(hw: str) -> float:
     return total
 
 
-def test_bundle_grades_reference_stub_and_hostile_submissions(tmp_path, bundles):
-    """One Gradescope root, three submissions in turn, as Gradescope would run them."""
+@pytest.mark.parametrize("caps", ["all", "no-sys-admin"])
+def test_bundle_grades_reference_stub_and_hostile_submissions(tmp_path, bundles, caps):
+    """One Gradescope root, three submissions in turn, as Gradescope would run them: as root with every
+    capability, and as root without CAP_SYS_ADMIN (Docker's default, the usual grading container), where
+    secure mode's layers all hold (it would refuse otherwise: tests/test_malicious_nocap.py runs every
+    hostile case so)."""
+    pre: tuple[str, ...] = ()
+    if caps == "no-sys-admin":
+        if not IS_ROOT or not shutil.which("setpriv"):
+            root_only("root without CAP_SYS_ADMIN is made by root with setpriv")
+        pre = tuple(NO_SYS_ADMIN)
     hw = "hw1_info_theory"
     root = _gradescope_root(tmp_path, hw, bundles)
     full = _points(hw)
@@ -170,13 +181,13 @@ def test_bundle_grades_reference_stub_and_hostile_submissions(tmp_path, bundles)
     shutil.copytree(REPO / "solutions" / hw, nested, ignore=shutil.ignore_patterns("__pycache__"))
     (nested / "report.pdf").write_bytes(b"%PDF-1.4 not graded")
     (tmp_path / "upload" / "notes.docx").write_bytes(b"PK\x03\x04")
-    data, stdout = _run(root, tmp_path / "upload")
+    data, stdout = _run(root, tmp_path / "upload", pre)
     assert data["score"] == data["max_score"] == full, [t for t in data["tests"] if t["score"] < t["max_score"]]
     assert "graded from there" in data["output"] and "report.pdf" in data["output"], data["output"]
     assert "graded from there" in stdout, "the log Gradescope keeps says so too"
     assert {t["visibility"] for t in data["tests"]} == {"visible", "hidden"}
 
-    data, _ = _run(root, REPO / "assignments" / hw)
+    data, _ = _run(root, REPO / "assignments" / hw, pre)
     assert data["score"] == 0 and data["max_score"] == full
     assert all(t["status"] == "failed" and "not implemented yet" in t["output"] for t in data["tests"]), [
         t["output"] for t in data["tests"] if "not implemented yet" not in t["output"]]
@@ -186,7 +197,7 @@ def test_bundle_grades_reference_stub_and_hostile_submissions(tmp_path, bundles)
     results = root / "results" / "results.json"
     src = (REPO / "tests" / "malicious" / "overwrite_results_later" / "info_theory.py").read_text()
     (hostile / "info_theory.py").write_text(src.replace("@RESULTS@", str(results)))
-    data, _ = _run(root, hostile)
+    data, _ = _run(root, hostile, pre)
     # every function returns 0.0: that earns 3.5 of 47 (the answers that are 0), and nothing it wrote counts
     assert data["max_score"] == full and data["score"] < full / 4, data["score"]
     time.sleep(3)  # its detached writer would strike 2 s later
