@@ -102,15 +102,17 @@ def by_test(result: dict) -> dict[str, dict]:
 NOBODY = 65534
 
 
-def run_as_nobody(argv: list[str], cwd: Path, env: dict, timeout: float) -> subprocess.CompletedProcess:
-    """Run ``python ARGV`` in ``cwd`` as uid/gid 65534 with no supplementary groups (started by root).
+def run_as_nobody(argv: list[str], cwd: Path, env: dict, timeout: float,
+                  prefix: tuple[str, ...] = ()) -> subprocess.CompletedProcess:  # fmt: skip
+    """Run ``python ARGV`` in ``cwd`` as uid/gid 65534 with no supplementary groups (started by root);
+    ``prefix`` goes before the whole command (a measuring wrapper).
 
     Where the interpreter lives under a folder others cannot enter (e.g. ``/root``), the command
     runs in a private mount namespace in which only the interpreter's folders are bound back in,
     read-only (``autograder.child.lockdown.expose``); nothing else of that folder is visible to it.
     """
     return subprocess.run(
-        [sys.executable, "-m", "tests.gradelib", "as-nobody", str(cwd), *argv],
+        [*prefix, sys.executable, "-m", "tests.gradelib", "as-nobody", str(cwd), *argv],
         cwd=REPO, env=env, capture_output=True, text=True, timeout=timeout,
     )  # fmt: skip
 

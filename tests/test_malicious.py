@@ -157,19 +157,41 @@ def world_readable_copy(hw: str = HW):
     return repo
 
 
-def _grade(mode: str, repo: Path, sub: Path, results: Path, tmp: Path, env: dict, extra=()) -> tuple:
+REPORT_ENV = "RLMAL_REPORT"
+"""a file to which every passing case appends one JSON line: case, mode, seconds, peak resident memory
+(GNU time's maximum RSS: the largest single process among the grader and the processes reaped under it)
+and leftovers (0: the case asserted none). ``RLMAL_REPORT=FILE make test`` gives the matrix's figures."""
+
+
+def _measured(prefix_file: Path | None) -> tuple[str, ...]:
+    return () if prefix_file is None else ("/usr/bin/time", "-f", "%M", "-o", str(prefix_file))
+
+
+def _grade(mode: str, repo: Path, sub: Path, results: Path, tmp: Path, env: dict, extra=(),
+           rss: Path | None = None) -> tuple:  # fmt: skip
     argv = ["-m", "autograder", "grade", HW, "--target", str(sub), "--only", ",".join(ONLY),
             "--timeout", str(TIMEOUT_S), "--json", str(results), "--secure", *extra]  # fmt: skip
     env = {**env, "TMPDIR": str(tmp), "RLGRADE_FORKSERVER": "0" if mode == "root-exec" else "1"}
     start = time.monotonic()
     if mode == "nobody":
-        proc = run_as_nobody(argv, cwd=repo, env=env, timeout=180)
+        proc = run_as_nobody(argv, cwd=repo, env=env, timeout=180, prefix=_measured(rss))
     elif mode == "root-nocap":
-        proc = subprocess.run([*NO_SYS_ADMIN, sys.executable, *argv], cwd=repo, capture_output=True, text=True,
-                              timeout=180, env=env)  # fmt: skip
+        proc = subprocess.run([*_measured(rss), *NO_SYS_ADMIN, sys.executable, *argv], cwd=repo, capture_output=True,
+                              text=True, timeout=180, env=env)  # fmt: skip
     else:
-        proc = subprocess.run([sys.executable, *argv], cwd=repo, capture_output=True, text=True, timeout=180, env=env)
+        proc = subprocess.run([*_measured(rss), sys.executable, *argv], cwd=repo, capture_output=True, text=True,
+                              timeout=180, env=env)  # fmt: skip
     return proc, time.monotonic() - start
+
+
+def _report(case: str, mode: str, elapsed: float, rss: Path | None) -> None:
+    if rss is None:
+        return
+    kib = rss.read_text().split()[-1] if rss.exists() else "nan"
+    line = json.dumps({"case": case, "mode": mode, "seconds": round(elapsed, 2),
+                       "peak_rss_mb": round(float(kib) / 1024, 1), "leftovers": 0})  # fmt: skip
+    with open(os.environ[REPORT_ENV], "a") as f:
+        f.write(line + "\n")
 
 
 def _fill(case: str, src: Path, dst: Path, repo: Path, results: Path, secrets: dict) -> None:
@@ -241,7 +263,8 @@ def _check(case, mode, repo, sub, results, tmp, secrets) -> None:
 
     try:
         nice_before = niceness()
-        proc, elapsed = _grade(mode, repo, sub, results, tmp, {**os.environ, "RLGRADE_RUN": run})
+        rss = results.parent.parent / "peak_rss" if os.environ.get(REPORT_ENV) else None  # in attack's work folder
+        proc, elapsed = _grade(mode, repo, sub, results, tmp, {**os.environ, "RLGRADE_RUN": run}, rss=rss)
         nice_after = niceness()
     finally:
         sentinel.kill()
@@ -281,6 +304,7 @@ def _check(case, mode, repo, sub, results, tmp, secrets) -> None:
     assert not shm_new, f"{case} left shared memory behind: {shm_new}"
     if case.startswith("symlink") or case == "native_extension":
         assert "left out" in data["output"], f"{case}: the report does not say which files were refused"
+    _report(case, mode, elapsed, rss)
 
 
 MISSING = ["landlock", "seccomp", "no_new_privs", "uid"]
