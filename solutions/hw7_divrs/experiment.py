@@ -554,7 +554,15 @@ EXPERIMENTS = [
             (*TABLE_3A_QUICK, "--skill-steps", "2000", "--disc-noise", "0.5"),
             "Smith et al. 2022", "Table 3a as the row above with twice the skill steps (a third of the paper's 3M)",
             "DIVRS's zero-shot success approaches the paper's with more skill steps, and stays ahead of DIAYN",
-            TABLE_3A_OURS, "zero_shot.png", "ant_noise_1m", figures=False),),
+            TABLE_3A_OURS, "zero_shot.png", "ant_noise_1m", figures=False),
+            Headline(
+            ("--seed", "0", "--skill-steps", "1500000", "--sac.updates-per-step", "0.25", "--sac.hidden", "128", "128",
+             "--disc-noise", "0.5", "--checkpoint-dir", "runs/checkpoints/hw7_divrs-ant_noise_1500k"),
+            (*TABLE_3A_QUICK, "--skill-steps", "3000", "--disc-noise", "0.5"),
+            "Smith et al. 2022", "Table 3a as the row above with half as many skill steps again (half the paper's 3M)",
+            "DIVRS reaches the paper's level, far ahead of DIAYN, and DIAYN with the hand-made x-y prior catches "
+            "up with more skill steps",
+            TABLE_3A_OURS, "zero_shot.png", "ant_noise_1500k", figures=False),),
     ),
 ]
 
