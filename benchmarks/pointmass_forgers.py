@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -193,20 +194,21 @@ def hw4_points(m: dict[str, float]) -> dict[str, float]:
 
 def graded_over_draws(rows: list[dict[str, float]], check: Any, points: Callable) -> dict[str, Any]:
     """What the graded check gives the forger: it runs ``check.draws`` times, each under its own secret,
-    and grades each metric's worst draw. ``rows`` (one per secret) are grouped ``check.draws`` at a time
-    in order (independent draws, as the check's are), each group graded by ``points`` on its worst
-    metrics; ``expected`` is the one-draw share raised to ``check.draws``, what independence gives."""
+    and grades each metric's ``spare + 1``-th worst draw. ``rows`` (one per secret) are grouped
+    ``check.draws`` at a time in order (independent draws, as the check's are), each group graded by
+    ``points`` on its graded metrics; ``expected_share_with_points`` is what independence gives: the
+    chance that at least ``draws - spare`` draws earn points, from the one-draw share (an estimate: a
+    part passes on each metric's order statistic, which may come from different draws)."""
     r = check.draws
     groups = [rows[i:i + r] for i in range(0, len(rows) - r + 1, r)]
-    graded = []
-    for g in groups:
-        worst = {k: g[0][k] for k in check.higher_is_better}
-        for row in g[1:]:
-            worst = {k: check.worse(k, worst[k], row[k]) for k in worst}
-        graded.append(points(worst)["points"])
+    keys = list(check.higher_is_better)
+    graded = [points(check.graded([{k: row[k] for k in keys} for row in g]))["points"] for g in groups]
     one = float(np.mean([row["points"] > 0 for row in rows]))
-    return {"draws_per_grading": r, "gradings": len(groups), "gradings_with_points": int(sum(p > 0 for p in graded)),
-            "expected_share_with_points": one**r}  # fmt: skip
+    need = r - check.spare  # draws that must pass: the binomial tail of the one-draw share
+    expected = sum(math.comb(r, j) * one**j * (1 - one) ** (r - j) for j in range(need, r + 1))
+    with_points = int(sum(p > 0 for p in graded))
+    return {"draws_per_grading": r, "spare": check.spare, "gradings": len(groups), "gradings_with_points": with_points,
+            "expected_share_with_points": expected}  # fmt: skip
 
 
 def scan(name: str, art: dict, score: Callable, draws: int) -> dict[str, Any]:

@@ -90,7 +90,8 @@ def _one(hw: str, name: str, seed: int) -> tuple[int, dict[str, float], float]:
 def summarize(seeded: list[tuple], redrawn: list[tuple], graded_seed: int) -> dict[str, dict[str, Any]]:
     """Per metric: min / max / mean over the ``(seed, metrics, seconds)`` rows of ``seeded``, the graded
     seed's value, and (with ``redrawn``, the graded seed's reruns under fresh secrets) the spread over
-    those reruns and the graded seed's seeded run together, as ``graded_seed_secrets``."""
+    those reruns and the graded seed's seeded run together, as ``graded_seed_secrets`` (with every value,
+    sorted: how many secrets land beyond a threshold, which a check of several draws compounds)."""
     out: dict[str, dict[str, Any]] = {}
     for key in seeded[0][1]:
         values = np.array([m[key] for _, m, _ in seeded])
@@ -99,7 +100,8 @@ def summarize(seeded: list[tuple], redrawn: list[tuple], graded_seed: int) -> di
         if redrawn:
             again = np.array([m[key] for s, m, _ in [*redrawn, *seeded] if s == graded_seed])
             out[key]["graded_seed_secrets"] = {"min": float(again.min()), "max": float(again.max()),
-                                               "mean": float(again.mean()), "n": len(again)}  # fmt: skip
+                                               "mean": float(again.mean()), "n": len(again),
+                                               "values": sorted(float(v) for v in again)}  # fmt: skip
     return out
 
 

@@ -110,7 +110,8 @@ def test_thresholds_report_the_graded_seeds_spread_over_secrets() -> None:
     redrawn = [(123, {"acc": 0.5}, 1.0), (123, {"acc": 0.95}, 1.0)]
     out = thresholds.summarize(seeded, redrawn, 123)["acc"]
     assert (out["min"], out["max"], out["graded_seed"]) == (0.7, 0.9, 0.7)
-    assert out["graded_seed_secrets"] == {"min": 0.5, "max": 0.95, "mean": (0.5 + 0.95 + 0.7) / 3, "n": 3}
+    assert out["graded_seed_secrets"] == {"min": 0.5, "max": 0.95, "mean": (0.5 + 0.95 + 0.7) / 3, "n": 3,
+                                          "values": [0.5, 0.7, 0.95]}  # fmt: skip
     assert "graded_seed_secrets" not in thresholds.summarize(seeded, [], 123)["acc"]
 
 

@@ -26,8 +26,11 @@ passes a check in the share ``p`` of the draws that lie near the guess. A check 
 trains and measures once per draw, each under its own independent secret (keyed to the draw:
 :attr:`ServedEnvironment.draw`), and hands the test each metric's worst draw (``higher_is_better``
 says which end is worst); a threshold on the worst holds in every draw, so the guess passes with
-``p ** draws`` while a learner passes whenever it learns. ``earns_nothing`` stops at a draw that
-already loses every point, so a failing run costs one draw.
+``p ** draws``. A learner fails a draw now and then too (a rare secret under which its run learns
+less); ``spare`` grades each metric on its ``spare + 1``-th worst draw instead, so that a learner
+failing a draw with chance ``q`` loses the points with about ``C(draws, spare + 1) q ** (spare + 1)``
+and the guess still needs ``draws - spare`` lucky draws. ``earns_nothing`` stops the check once
+the graded metrics lose every point, so a failing run costs ``spare + 1`` draws.
 """
 
 from __future__ import annotations
@@ -38,6 +41,19 @@ from typing import Any
 
 from autograder.api import Grade
 from autograder.grader.served import ServedEnvironment
+
+ORDINALS = ("", "second", "third", "fourth")
+"""feedback's words for a ``spare + 1``-th worst draw"""
+
+
+def which_draw(metrics: Mapping[str, float], spare: int = 0) -> str:
+    """Feedback's words for the draw a check of several graded (``metrics["draws_run"]``, ``spare``): ``""``
+    for one draw, else e.g. `` (the second worst of 7 runs, each under its own secret)``."""
+    n = int(metrics.get("draws_run", 1))
+    if n == 1:
+        return ""
+    rank = "worst" if spare == 0 or n <= spare else f"{ORDINALS[spare]} worst"
+    return f" (the {rank} of {n} runs, each under its own secret)"
 
 
 @dataclass(frozen=True)
@@ -59,17 +75,22 @@ class LearningCheck:
     higher_is_better: Mapping[str, bool] = field(default_factory=dict)
     """per metric, whether a higher value is better: with ``draws`` > 1 the test sees each metric's worst draw"""
     earns_nothing: Callable[[Mapping[str, float]], bool] | None = None
-    """``earns_nothing(worst)``: whether the worst metrics so far lose every point (the later draws are skipped)"""
+    """``earns_nothing(graded)``: whether the graded metrics so far lose every point (the later draws are skipped)"""
+    spare: int = 0
+    """draws a metric may lose: each metric is graded on its ``spare + 1``-th worst draw (0: the worst), so a
+    learner's rare bad draw costs nothing while a guess must still pass ``draws - spare`` draws"""
 
     def __post_init__(self) -> None:
         if self.draws < 1:
             raise ValueError(f"learning check {self.probe}: draws must be at least 1, not {self.draws}")
+        if not 0 <= self.spare < min(self.draws, len(ORDINALS)):
+            raise ValueError(f"learning check {self.probe}: spare must be in [0, draws), not {self.spare}")
         if self.draws > 1 and self.environment is None:
             raise ValueError(f"learning check {self.probe}: draws > 1 needs a served environment to draw secrets")
 
     def run(self, sub: Any, grade: Grade, seed: int | None = None) -> dict[str, float]:
         """Train in the sandbox (the student's code), measure in the grader; returns the metrics (with
-        ``draws`` > 1, each metric's worst over the draws run, and ``draws_run``)."""
+        ``draws`` > 1, each metric's ``spare + 1``-th worst over the draws run, and ``draws_run``)."""
         if self.metrics is None:
             raise ValueError(f"learning check {self.probe} has no metrics")
         seed = self.seed if seed is None else seed
@@ -77,14 +98,24 @@ class LearningCheck:
             return self.metrics(grade, sub.probe(self.probe, seed=seed, **self.kwargs))
         if self.draws == 1:
             return self.run_draw(sub, grade, seed, 0)
-        worst: dict[str, float] = {}
+        rows: list[dict[str, float]] = []
         for draw in range(self.draws):
-            m = self.run_draw(sub, grade, seed, draw)
-            worst = dict(m) if not worst else {k: self.worse(k, worst[k], v) for k, v in m.items()}
-            worst["draws_run"] = draw + 1
-            if self.earns_nothing is not None and self.earns_nothing(worst):
+            rows.append(self.run_draw(sub, grade, seed, draw))
+            # more draws can only make a k-th worst value worse: once it earns nothing, the rest cannot help
+            if len(rows) > self.spare and self.earns_nothing is not None and self.earns_nothing(self.graded(rows)):
                 break
-        return worst
+        return {**self.graded(rows), "draws_run": len(rows)}
+
+    def graded(self, rows: list[Mapping[str, float]]) -> dict[str, float]:
+        """Each metric's ``spare + 1``-th worst value over the draws' ``rows`` (the worst while fewer have run)."""
+        out = {}
+        for key in rows[0]:
+            if key not in self.higher_is_better:
+                raise KeyError(f"learning check {self.probe}: higher_is_better does not say which end of {key!r} "
+                               "is worse")  # fmt: skip
+            values = sorted((r[key] for r in rows), reverse=not self.higher_is_better[key])  # worst first
+            out[key] = values[min(self.spare, len(values) - 1)]
+        return out
 
     def run_draw(self, sub: Any, grade: Grade, seed: int, draw: int) -> dict[str, float]:
         """One run of the probe in the served environment under the secret of draw ``draw``."""
@@ -93,12 +124,6 @@ class LearningCheck:
         env.draw = draw
         out = sub.probe(self.probe, seed=seed, serve=env, **self.kwargs)
         return self.metrics(grade, self.served(grade, env, out))
-
-    def worse(self, key: str, a: float, b: float) -> float:
-        """The worse of two draws' values of metric ``key``."""
-        if key not in self.higher_is_better:
-            raise KeyError(f"learning check {self.probe}: higher_is_better does not say which end of {key!r} is worse")
-        return min(a, b) if self.higher_is_better[key] else max(a, b)
 
     @staticmethod
     def served(grade: Grade, env: ServedEnvironment, out: Any) -> Any:

@@ -54,10 +54,11 @@ possible) meets one distribution of maps, and the benchmark's Monte Carlo of the
 chance that all 4 skills move within 45 degrees of their guessed directions at 0.073, against 0.127
 for the best guess here; what sets a guess's chance is the checks' tolerance (a discriminator of
 directions, a reward that asks only which skill is nearest). What lowers it multiplicatively is
-more skills, or runs of a check under independent secrets: hw3's and hw4's checks run once per
-draw (``LearningCheck.draws``: 2 and 5) and grade each metric's worst draw, so a guess that earns
-points in one draw with chance ``p`` earns them with ``p ** draws`` (0.45% for the turned weights
-of both; a learner passes whenever it learns), at the draws' cost in grading time.
+more skills, or runs of a check under independent secrets: hw3's check runs under 2 draws
+(``LearningCheck.draws``) and grades each metric's worst, so a guess that earns points in one
+draw with chance ``p`` earns them with ``p ** 2`` (0.45% for the turned weights); hw4's runs
+under 7 and grades each metric's second worst (``spare``: its reference loses a draw in about
+200), so the guess must win 6 of 7 (0.77%), at the draws' cost in grading time.
 
 What the grader counts: the run is refused (the check earns nothing, with a message) unless the
 child took ``total_steps`` steps here (the given loop takes exactly ``config.total_steps``), and a

@@ -7,7 +7,7 @@ import torch
 import rlcourse.envs.pointmass  # noqa: F401  (the grader builds PointMass envs: import before any child runs)
 from autograder.api import StudentError, graded
 from autograder.grader.artefacts import actor_policy, load_network
-from autograder.grader.learning import LearningCheck
+from autograder.grader.learning import LearningCheck, which_draw
 from autograder.grader.served_pointmass import served_pointmass
 from rlcourse.skills import Discriminator, evaluate_skills
 
@@ -217,7 +217,7 @@ def test_diayn_learns_distinct_skills(sub, grade):
     """
     m = CHECKS["diayn"].run(sub, grade)
     acc, disc, dist = m["skill_accuracy"], m["disc_accuracy"], m["spread"]
-    worst = f" (the worst of {m['draws_run']} runs, each under its own secret map)" if m.get("draws_run", 1) > 1 else ""
+    worst = which_draw(m)
     grade.part(
         2,
         acc >= ACC_HALF and disc >= DISC_MIN,

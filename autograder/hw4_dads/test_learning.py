@@ -29,7 +29,7 @@ import rlcourse.envs.pointmass  # noqa: F401  (the grader builds PointMass envs:
 from assignments.hw4_dads.dads import PolicyView, SkillDynamics
 from autograder.api import Grade, graded
 from autograder.grader.artefacts import actor_policy, load_network
-from autograder.grader.learning import LearningCheck
+from autograder.grader.learning import LearningCheck, which_draw
 from autograder.grader.served_pointmass import served_pointmass
 from autograder.hw4_dads import references as ref
 from rlcourse.skills import rollout_skills
@@ -69,14 +69,20 @@ def dads_metrics(grade: Grade, out: dict) -> dict[str, float]:
     return {"heldout_reward": float(reward.mean()), "normalized_distance": float(np.mean(nd))}
 
 
-DRAWS = 5
-"""independent secret draws the check runs under, each a 3,000-step run graded on its worst draw: a guess of the
-secret that earns points in one draw with chance p earns them in all five with p ** 5 (DISTANCE_MAX gives p for
-the forgers measured: 0.34, so 0.0045), while the reference passed in every one of its draws (below)"""
+DRAWS, SPARE = 7, 1
+"""independent secret draws the check runs under, each a 3,000-step run, and how many of them a metric may lose:
+each is graded on its second worst draw. A guess of the secret that earns points in one draw with chance p must
+win 6 of the 7: for the forgers measured (DISTANCE_MAX) p = 0.34 gives 7 p^6 (1 - p) + p^7 = 0.0077, and the
+reward's 0.227 gives 0.0008. The reference loses a draw now and then: over 203 secret draws of the graded seed
+(``python -m benchmarks.thresholds hw4_dads --seeds 2020 --secret-draws N`` with N = 20, 80 and 100; the last two
+in ``benchmarks/results/thresholds_hw4_secrets.json``, the last with every value) the worst planned to 0.754,
+past DISTANCE_MAX, in the run of 81 (which kept no per-draw values; its mean, 0.341 against 0.336 over the 101,
+fits one such draw); with q = 1/203 losing two of 7 has a chance of about 21 q^2 = 0.0005, where the worst of 5 draws
+would cost a correct submission its points in about 5 q = 2.5% of installations."""
 
 CHECKS = {"dads": LearningCheck("dads_learning_run", SMALL, 2020, dads_metrics,
                                 served_pointmass(SMALL["total_steps"], episode_length=EPISODE_LENGTH,
-                                                 env_kwargs={"size": 10.0}), draws=DRAWS,
+                                                 env_kwargs={"size": 10.0}), draws=DRAWS, spare=SPARE,
                                 higher_is_better={"heldout_reward": True, "normalized_distance": False},
                                 earns_nothing=lambda m: not (m["normalized_distance"] <= DISTANCE_MAX or (
                                     m["heldout_reward"] >= REWARD_MIN and m["normalized_distance"] <= USABLE_MAX)))}
@@ -87,13 +93,14 @@ over seeds 0-19 and 2020, twice, each run with its own secret draw, the grader's
 (``python -m benchmarks.thresholds hw4_dads``): [0.574, 0.953], means 0.841 and 0.809 (graded seed 0.905 and 0.948);
 when the child held the environment: [0.580, 0.975], mean 0.821; the graded seed over 21 draws of the secret
 (``--seeds 2020 --secret-draws 20``, ``benchmarks/results/thresholds_secrets.json``: what one correct submission
-meets in different installations): [0.690, 0.919], mean 0.843. About 7 s of CPU per run in one process, served or
+meets in different installations): [0.690, 0.919], mean 0.843; over 81 more [0.600, 0.967], over 101 more
+[0.648, 0.968] (``benchmarks/results/thresholds_hw4_secrets.json``). About 7 s of CPU per run in one process, served or
 not (6.5-7.1 s served, 6.5-6.9 s with the environment in the child, three runs each of the graded seed).
 Hand-written weights with no learning (constant per-skill actions, a model of their unrotated displacements) score
 log 4 under the identity, which the secret never is, and -70 at most (-117 on average) over 300 draws of the secret
 (``python -m benchmarks.pointmass_forgers``, ``benchmarks/results/pointmass_forgers.json``); with the actions turned
 by 180 degrees, the centre of the rotations drawn, they earn these points in 22.7% of the 300 draws (a guess of the
-map, which no margin stops), so in 0.227 ** 5 = 0.06% of the gradings, which take DRAWS = 5 independent draws.
+map, which no margin stops), so in 0.08% of the gradings, which must be won in 6 of DRAWS = 7 independent draws.
 What no secret map changes: one skill that stands still beside three the model cannot tell apart (rings of the same
 radius) scores 0.54 under the identity and under 50 draws alike; its plans stand still (normalised distance 1.0): so
 these 2 points also need plans that move (USABLE_MAX)."""
@@ -106,9 +113,10 @@ DISTANCE_MAX = 0.65
 (1 for standing still, about 1.1 for random skills). Reference, as above: [0.296, 0.565], means 0.336
 and 0.341 (graded seed 0.304 and 0.314); when the child held the environment: [0.297, 0.455], mean
 0.339 (the threshold was 0.6 then; one secret draw of the 42 reached 0.565); the graded seed over 21
-secrets: [0.301, 0.535], mean 0.339. The hand-written weights
+secrets: [0.301, 0.535], mean 0.339; over 81 more [0.292, 0.754], mean 0.341; over 101 more [0.294, 0.552],
+mean 0.336 (SPARE: one lost draw costs nothing). The hand-written weights
 above: 0.31 under the identity, 0.83 at least (1.68 on average) over the 300 draws; turned by 180
-degrees they reach the threshold in 34% of the draws, so in 0.34 ** 5 = 0.45% of the gradings (DRAWS)."""
+degrees they reach the threshold in 34% of the draws, so in 0.77% of the gradings (6 of 7 draws: DRAWS)."""
 
 
 @graded(points=4, visibility="hidden", timeout=60 + 30 * DRAWS)
@@ -118,11 +126,11 @@ def test_dads_learns_predictable_skills(sub, grade):
     Your train() takes its 3,000 steps in the grader's point mass, whose actions move the point by a
     secret rotation or reflection; the grader measures your model's held-out DADS reward on its own
     rollouts of your policy there, and plans with your model in the same environment. It does so
-    DRAWS times, each run under its own secret, and grades the worst run.
+    DRAWS times, each run under its own secret, and grades each measurement's second worst run.
     """
     m = CHECKS["dads"].run(sub, grade)
     r, nd = m["heldout_reward"], m["normalized_distance"]
-    worst = f" (the worst of {m['draws_run']} runs, each under its own secret map)" if m.get("draws_run", 1) > 1 else ""
+    worst = which_draw(m, SPARE)
     still = "" if nd <= USABLE_MAX else (
         f"; and the planner with your skills gets no closer than standing still would (normalised distance "
         f"{nd:.2f} > {USABLE_MAX}): skills that stand still are predictable without learning, so the reward's "
