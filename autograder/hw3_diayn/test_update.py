@@ -193,9 +193,10 @@ with no learning (an actor that sends skill k in direction k, a discriminator of
 of the secret (rotation or reflection, and shift; ``python -m benchmarks.pointmass_forgers``,
 ``benchmarks/results/pointmass_forgers.json``); with the actions turned by 180 degrees, the centre of the
 rotations drawn, they earn points in 6.7% of the 300 draws (a guess of the map, which no margin stops), so
-in 0.067 ** 2 = 0.45% of the gradings, which take DRAWS = 2 independent draws. One speed per skill along one axis and a
+in 0.067 ** 2 = 0.45% of the gradings, which take DRAWS = 2 independent draws (the benchmark's 300 draws graded
+in pairs: 1 of 150). One speed per skill along one axis and a
 discriminator of the distance from the start, which no rotation changes and the shift hides: 0.457 at
-most over 100 draws (0.251 on average)."""
+most over 300 draws (0.248 on average)."""
 DIST_FULL = 0.6
 """mean pairwise distance of the skills' mean final positions for full marks (the arena is 2 wide).
 Reference, as above: [1.34, 1.88], mean 1.67; the graded seed over 41 secrets [1.35, 1.99], mean 1.63."""

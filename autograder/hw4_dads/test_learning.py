@@ -116,7 +116,8 @@ and 0.341 (graded seed 0.304 and 0.314); when the child held the environment: [0
 secrets: [0.301, 0.535], mean 0.339; over 81 more [0.292, 0.754], mean 0.341; over 101 more [0.294, 0.552],
 mean 0.336 (SPARE: one lost draw costs nothing). The hand-written weights
 above: 0.31 under the identity, 0.83 at least (1.68 on average) over the 300 draws; turned by 180
-degrees they reach the threshold in 34% of the draws, so in 0.77% of the gradings (6 of 7 draws: DRAWS)."""
+degrees they reach the threshold in 34% of the draws, so in 0.77% of the gradings (6 of 7 draws: DRAWS; the
+benchmark's 300 draws graded 7 at a time: 0 of 42)."""
 
 
 @graded(points=4, visibility="hidden", timeout=60 + 30 * DRAWS)
