@@ -103,6 +103,16 @@ def test_with_a_spare_the_test_sees_each_metric_s_second_worst_draw():
     assert which_draw({}) == "" and which_draw({"draws_run": 1}, 1) == ""
 
 
+def test_a_nan_draw_counts_as_the_worst():
+    """A metric that is NaN in one draw is that metric's worst draw (NaN fails every threshold), not a
+    value a sort leaves where it lies."""
+    rows = [{"score": 0.9, "error": 0.1}, {"score": float("nan"), "error": float("nan")}, {"score": 0.8, "error": 0.2}]
+    graded = _check(3).graded(rows)
+    assert np.isnan(graded["score"]) and np.isnan(graded["error"])
+    graded = _check(3, spare=1).graded(rows)  # one spare draw: the NaN is the one spared
+    assert graded == {"score": 0.8, "error": 0.2}
+
+
 def test_a_draw_that_loses_every_point_stops_the_check():
     sub = Submission()
     m = _check(5, earns_nothing=lambda worst: True).run(sub, Grade(1.0))

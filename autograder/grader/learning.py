@@ -35,6 +35,7 @@ the graded metrics lose every point, so a failing run costs ``spare + 1`` draws.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -113,7 +114,8 @@ class LearningCheck:
             if key not in self.higher_is_better:
                 raise KeyError(f"learning check {self.probe}: higher_is_better does not say which end of {key!r} "
                                "is worse")  # fmt: skip
-            values = sorted((r[key] for r in rows), reverse=not self.higher_is_better[key])  # worst first
+            sign = 1.0 if self.higher_is_better[key] else -1.0  # worst first; a NaN before all (it passes nothing)
+            values = sorted((float(r[key]) for r in rows), key=lambda v: (not math.isnan(v), sign * v))
             out[key] = values[min(self.spare, len(values) - 1)]
         return out
 
