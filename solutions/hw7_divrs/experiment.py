@@ -471,6 +471,17 @@ TABLE_3A_OURS = ("success divrs {success.divrs:.2f}, diayn {success.diayn:.2f}, 
 """what the Table 3a rows report"""
 
 
+def table_3a_noise_row(steps: str, quick_steps: str, name: str, detail: str, claim: str) -> Headline:
+    """A longer run of the blurred-discriminator table (``ant_noise``): ``steps`` skill steps per method,
+    each continued from the shorter table's checkpoints (copy its folder without ``*.result.pkl``)."""
+    return Headline(
+        ("--seed", "0", "--skill-steps", steps, "--sac.updates-per-step", "0.25", "--sac.hidden", "128", "128",
+         "--disc-noise", "0.5", "--checkpoint-dir", f"runs/checkpoints/hw7_divrs-{name}"),
+        (*TABLE_3A_QUICK, "--skill-steps", quick_steps, "--disc-noise", "0.5"),
+        "Smith et al. 2022", f"Table 3a as the row above {detail}", claim,
+        TABLE_3A_OURS, "zero_shot.png", name, figures=False)
+
+
 EXPERIMENTS = [
     Experiment(
         "features",
@@ -548,21 +559,14 @@ EXPERIMENTS = [
             "Gaussian noise (the --disc-noise flag; not the paper's)",
             "once DIAYN's reward no longer saturates, its skills walk and reach goals, and DIVRS still leads it",
             TABLE_3A_OURS, "zero_shot.png", "ant_noise", figures=False),
-            Headline(
-            ("--seed", "0", "--skill-steps", "1000000", "--sac.updates-per-step", "0.25", "--sac.hidden", "128", "128",
-             "--disc-noise", "0.5", "--checkpoint-dir", "runs/checkpoints/hw7_divrs-ant_noise_1m"),
-            (*TABLE_3A_QUICK, "--skill-steps", "2000", "--disc-noise", "0.5"),
-            "Smith et al. 2022", "Table 3a as the row above with twice the skill steps (a third of the paper's 3M)",
-            "DIVRS's zero-shot success approaches the paper's with more skill steps, and stays ahead of DIAYN",
-            TABLE_3A_OURS, "zero_shot.png", "ant_noise_1m", figures=False),
-            Headline(
-            ("--seed", "0", "--skill-steps", "1500000", "--sac.updates-per-step", "0.25", "--sac.hidden", "128", "128",
-             "--disc-noise", "0.5", "--checkpoint-dir", "runs/checkpoints/hw7_divrs-ant_noise_1500k"),
-            (*TABLE_3A_QUICK, "--skill-steps", "3000", "--disc-noise", "0.5"),
-            "Smith et al. 2022", "Table 3a as the row above with half as many skill steps again (half the paper's 3M)",
-            "DIVRS reaches the paper's level, far ahead of DIAYN, and DIAYN with the hand-made x-y prior catches "
-            "up with more skill steps",
-            TABLE_3A_OURS, "zero_shot.png", "ant_noise_1500k", figures=False),),
+            table_3a_noise_row("1000000", "2000", "ant_noise_1m",
+                               "with twice the skill steps (a third of the paper's 3M)",
+                               "DIVRS's zero-shot success approaches the paper's with more skill steps, and stays "
+                               "ahead of DIAYN"),
+            table_3a_noise_row("1500000", "3000", "ant_noise_1500k",
+                               "with half as many skill steps again (half the paper's 3M)",
+                               "DIVRS reaches the paper's level, far ahead of DIAYN, and DIAYN with the hand-made "
+                               "x-y prior catches up with more skill steps")),
     ),
 ]
 
