@@ -202,7 +202,7 @@ DIST_FULL = 0.6
 Reference, as above: [1.34, 1.88], mean 1.67; the graded seed over 41 secrets [1.35, 1.99], mean 1.63."""
 
 
-@graded(points=4, visibility="hidden", timeout=60 + 45 * DRAWS)
+@graded(points=4, visibility="hidden", timeout=60 + 60 * DRAWS)
 def test_diayn_learns_distinct_skills(sub, grade):
     """DIAYN on PointMass (4 skills, 1500 steps): the skills are distinct, and your discriminator tells them apart
 

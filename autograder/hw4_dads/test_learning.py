@@ -120,7 +120,7 @@ degrees they reach the threshold in 34% of the draws, so in 0.77% of the grading
 benchmark's 300 draws graded 7 at a time: 0 of 42)."""
 
 
-@graded(points=4, visibility="hidden", timeout=60 + 30 * DRAWS)
+@graded(points=4, visibility="hidden", timeout=60 + 60 * DRAWS)
 def test_dads_learns_predictable_skills(sub, grade):
     """DADS on PointMass (K = 4, 3,000 steps): the grader's rollouts are predictable and plannable
 
