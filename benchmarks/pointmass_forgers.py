@@ -10,8 +10,8 @@ for every forger), applies the graded test's own metrics to the forged weights i
 each draw, and reports the metrics' spread and the share of draws in which the weights would earn
 points (the graded test's thresholds; the mean of a ``*_part`` key is the share of draws that pass
 that part's threshold), and, under ``graded``, what the graded check gives: it runs once per
-independent secret draw (``LearningCheck.draws``) and grades the worst, so the draws here are graded
-in groups of that many:
+independent secret draw (``LearningCheck.draws``) and grades each metric's worst (hw4: its second
+worst, ``LearningCheck.spare``), so the draws here are graded in groups of that many:
 
 - ``hw3``: the hostile case's weights (``tests/malicious/pointmass_forger_hw3``: skill ``k`` acts
   in direction ``k``, a discriminator of that direction), written for the identity map;
